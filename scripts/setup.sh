@@ -1,0 +1,61 @@
+#!/usr/bin/env bash
+# One idempotent setup step for both quick-start commands: venv, pinned packages, flap_msgs
+# built with cmake into the venv prefix, the three Python packages editable. Each stage is
+# skipped when the stamp of its inputs is unchanged, so a second run takes about a second.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$PWD
+VENV=$ROOT/.venv
+mkdir -p build
+PY=${PYTHON:-python3}
+
+say() { printf 'setup: %s\n' "$*"; }
+need() { command -v "$1" >/dev/null 2>&1 || { say "missing '$1': $2"; exit 1; }; }
+stamp() { cat "$@" | sha256sum | cut -c1-16; }
+
+need "$PY" 'install Python 3.11 or newer (Debian: apt-get install python3 python3-venv)'
+"$PY" -c 'import sys; sys.exit(sys.version_info < (3, 11))' \
+  || { say "Python >= 3.11 needed, found $("$PY" --version)"; exit 1; }
+need cmake 'install cmake >= 3.16 (Debian: apt-get install cmake)'
+need c++ 'install a C/C++ compiler (Debian: apt-get install build-essential)'
+need cc 'install a C/C++ compiler (Debian: apt-get install build-essential)'
+
+if [ ! -x "$VENV/bin/python" ]; then
+  say "creating $VENV"
+  "$PY" -m venv "$VENV" || { say 'venv failed: apt-get install python3-venv'; exit 1; }
+fi
+
+s=$(stamp requirements.lock)
+if [ "$(cat "$VENV/.flap-requirements" 2>/dev/null)" != "$s" ]; then
+  say 'installing pinned packages (requirements.lock; about a minute the first time)'
+  "$VENV/bin/python" -m pip install -q --disable-pip-version-check --upgrade 'pip>=24'
+  "$VENV/bin/python" -m pip install -q --disable-pip-version-check -r requirements.lock
+  echo "$s" > "$VENV/.flap-requirements"
+fi
+
+msgs=src/flap_msgs
+s=$(stamp $msgs/CMakeLists.txt $msgs/package.xml $(find $msgs/msg $msgs/srv $msgs/action -type f | sort))
+if [ "$(cat "$VENV/.flap-msgs" 2>/dev/null)" != "$s" ]; then
+  say 'building flap_msgs into the venv (cmake, about 30-60 s)'
+  rm -rf build/flap_msgs
+  log=build/flap_msgs.log
+  mkdir -p build
+  if ! { cmake -S $msgs -B build/flap_msgs -DCMAKE_PREFIX_PATH="$VENV" \
+           -DPython3_EXECUTABLE="$VENV/bin/python" -DCMAKE_INSTALL_PREFIX="$VENV" \
+           -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release \
+         && cmake --build build/flap_msgs -j"$(nproc)" \
+         && cmake --install build/flap_msgs; } >"$log" 2>&1; then
+    tail -n 30 "$log"; say "flap_msgs build failed (full log: $log)"; exit 1
+  fi
+  echo "$s" > "$VENV/.flap-msgs"
+fi
+
+s=$(stamp src/*/setup.py src/*/setup.cfg)
+if [ "$(cat "$VENV/.flap-packages" 2>/dev/null)" != "$s" ]; then
+  say 'installing flap_sim, flap_optimizer, flap_controller (editable)'
+  "$VENV/bin/python" -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation \
+    -e src/flap_sim -e src/flap_optimizer -e src/flap_controller >build/pip-editable.log 2>&1 \
+    || { tail -n 20 build/pip-editable.log; say "editable install failed"; exit 1; }
+  echo "$s" > "$VENV/.flap-packages"
+fi
+say "ready ($VENV)"

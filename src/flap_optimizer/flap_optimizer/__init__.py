@@ -1,0 +1,1 @@
+"""flap_optimizer: NSGA-II gait search, evaluation backends and innovization analysis."""

@@ -1,0 +1,1 @@
+"""ROS-free simulator core: kinematics, aircraft model, evaluation protocol and engines."""

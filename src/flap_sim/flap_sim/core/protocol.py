@@ -1,0 +1,69 @@
+"""The evaluation protocol (what one fitness evaluation is) and the result of one evaluation."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+#: Result status values. ``ok``: valid and level; ``not_level``: flew the whole protocol but left
+#: the altitude band; ``invalid``: a guard ended the run early (see ``reason``).
+STATUS_OK = 'ok'
+STATUS_NOT_LEVEL = 'not_level'
+STATUS_INVALID = 'invalid'
+STATUSES = (STATUS_OK, STATUS_NOT_LEVEL, STATUS_INVALID)
+
+
+@dataclass(frozen=True)
+class EvaluationProtocol:
+    """Every number of the evaluation protocol of PHYSICS.md, with its default."""
+
+    duration_s: float = 60.0
+    window_s: float = 20.0
+    dt_s: float = 1e-3
+    initial_speed_mps: float = 11.0
+    altitude_band_m: float = 1.0
+    max_pitch_rad: float = math.radians(60.0)
+    min_airspeed_mps: float = 3.0
+    max_airspeed_mps: float = 40.0
+
+    def __post_init__(self) -> None:
+        """Validate every field; errors name the field and the allowed range."""
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f'{f.name} must be a finite number, got {value!r}')
+        _check_range('duration_s', self.duration_s, 0.1, 3600.0)
+        _check_range('window_s', self.window_s, 0.01, self.duration_s)
+        _check_range('dt_s', self.dt_s, 1e-5, 1e-2)
+        _check_range('initial_speed_mps', self.initial_speed_mps, 3.0, 40.0)
+        _check_range('altitude_band_m', self.altitude_band_m, 0.0, 1000.0)
+        _check_range('max_pitch_rad', self.max_pitch_rad, 0.01, math.pi)
+        _check_range('min_airspeed_mps', self.min_airspeed_mps, 0.0, self.max_airspeed_mps)
+        _check_range('max_airspeed_mps', self.max_airspeed_mps, self.min_airspeed_mps, 1000.0)
+
+
+def _check_range(name: str, value: float, lo: float, hi: float) -> None:
+    if not lo <= value <= hi:
+        raise ValueError(f'{name}={value!r} outside the allowed range [{lo:g}, {hi:g}]')
+
+
+@dataclass(frozen=True)
+class EvaluationResult:
+    """The outcome of one evaluation. Every float is finite (guards replace NaN by a status)."""
+
+    speed_mps: float
+    power_w: float
+    net_power_w: float
+    altitude_change_m: float
+    altitude_band_m: float
+    window_s: float
+    violation: float
+    status: str
+    reason: str = ''
+    sim_time_s: float = 0.0
+    wall_time_s: float = 0.0
+
+    @property
+    def feasible(self) -> bool:
+        """True when the evaluation counts as level flight (``violation`` == 0)."""
+        return self.status == STATUS_OK

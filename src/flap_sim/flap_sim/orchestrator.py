@@ -1,0 +1,150 @@
+"""Start and stop ROS node executables as child processes (our stand-in for ``ros2 launch``).
+
+There is no ``launch`` on PyPI, so tests, the optimizer and ``flap fly`` start nodes through
+this module: each node is a separate process (real DDS between them), started with the
+environment passed through unchanged (the ROS wheels' bootstrapper needs its own variables
+intact), logging to a file, and stopped by PID: SIGINT first, then SIGTERM, then SIGKILL.
+ROS-free: it imports neither rclpy nor flap_msgs.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Mapping, Sequence
+
+LOG = logging.getLogger(__name__)
+
+#: The Fast DDS profile that removes the random 2.5 s participant-discovery delay.
+FAST_DISCOVERY_PROFILE = Path(__file__).resolve().parents[1] / 'config' / 'fastdds_fast_discovery.xml'
+
+
+def find_fast_discovery_profile() -> Path | None:
+    """Locate the fast-discovery profile in the source tree or an installed share directory."""
+    if FAST_DISCOVERY_PROFILE.is_file():
+        return FAST_DISCOVERY_PROFILE
+    prefix = Path(sys.prefix) / 'share' / 'flap_sim' / 'config' / 'fastdds_fast_discovery.xml'
+    return prefix if prefix.is_file() else None
+
+
+def ros_environment(domain_id: int | None = None, log_dir: str | os.PathLike[str] | None = None,
+                    base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """Return an environment for ROS processes: loopback discovery, a domain, fast discovery.
+
+    ``domain_id`` None keeps ``ROS_DOMAIN_ID`` from ``base`` or picks one at random in 1-101.
+    """
+    env = dict(os.environ if base is None else base)
+    if domain_id is None:
+        domain_id = int(env.get('ROS_DOMAIN_ID') or random.randint(1, 101))
+    if not 0 <= domain_id <= 101:
+        raise ValueError(f'ROS_DOMAIN_ID={domain_id} outside the allowed range [0, 101]')
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    profile = find_fast_discovery_profile()
+    if profile is not None:
+        env.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', str(profile))
+    if log_dir is not None:
+        Path(log_dir).mkdir(parents=True, exist_ok=True)
+        env['ROS_LOG_DIR'] = str(log_dir)
+    env.setdefault('PYTHONUNBUFFERED', '1')
+    return env
+
+
+def executable(name: str) -> str:
+    """Path of a node executable: beside the running interpreter (venv), else on PATH."""
+    local = Path(sys.executable).parent / name
+    if local.exists():
+        return str(local)
+    found = shutil.which(name)
+    if found is None:
+        raise FileNotFoundError(f'node executable {name!r} not found (run scripts/setup.sh)')
+    return found
+
+
+class NodeProcess:
+    """One node executable running as a child process; a context manager that stops it."""
+
+    def __init__(self, name: str, args: Sequence[str] = (), *, env: Mapping[str, str] | None = None,
+                 log_path: str | os.PathLike[str] | None = None) -> None:
+        self.name = name
+        self.args = [executable(name), *args]
+        self.env = dict(os.environ if env is None else env)
+        self.log_path = Path(log_path) if log_path else None
+        self.process: subprocess.Popen[bytes] | None = None
+
+    @property
+    def pid(self) -> int | None:
+        """PID of the running process, or None."""
+        return self.process.pid if self.process else None
+
+    def start(self) -> NodeProcess:
+        """Start the process (stdout and stderr go to the log file, or are discarded)."""
+        if self.log_path is not None:
+            self.log_path.parent.mkdir(parents=True, exist_ok=True)
+            out = open(self.log_path, 'ab')
+        else:
+            out = open(os.devnull, 'wb')
+        with out:
+            self.process = subprocess.Popen(
+                self.args, env=self.env, stdout=out, stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL, start_new_session=True)
+        LOG.debug('started %s pid %d: %s', self.name, self.process.pid, ' '.join(self.args))
+        return self
+
+    def running(self) -> bool:
+        """True while the process is alive."""
+        return self.process is not None and self.process.poll() is None
+
+    def stop(self, timeout_s: float = 5.0) -> int | None:
+        """Stop by SIGINT, then SIGTERM, then SIGKILL; return the exit code."""
+        if self.process is None:
+            return None
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            if self.process.poll() is not None:
+                break
+            try:
+                self.process.send_signal(sig)
+            except ProcessLookupError:
+                break
+            try:
+                self.process.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                LOG.warning('%s (pid %d) ignored %s', self.name, self.process.pid, sig.name)
+        return self.process.wait()
+
+    def kill(self) -> None:
+        """SIGKILL at once (tests of crash recovery)."""
+        if self.running():
+            assert self.process is not None
+            self.process.kill()
+            self.process.wait()
+
+    def log_text(self) -> str:
+        """What the process has written so far (for error messages)."""
+        if self.log_path is None or not self.log_path.exists():
+            return ''
+        return self.log_path.read_text(errors='replace')
+
+    def __enter__(self) -> NodeProcess:
+        return self.start() if self.process is None else self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def wait_until(predicate, timeout_s: float, interval_s: float = 0.02) -> bool:  # type: ignore[no-untyped-def]
+    """Poll ``predicate()`` until it is true or ``timeout_s`` passes; return its last value."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        if predicate():
+            return True
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(interval_s)

@@ -1,0 +1,32 @@
+"""Small rclpy helpers shared by the flap nodes: the Jazzy ``main()`` pattern and parameters."""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+
+def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """Init rclpy, build the node, spin until SIGINT/SIGTERM, clean up; return an exit code.
+
+    A node whose constructor raises ``ValueError`` (invalid parameters) exits with code 2 after
+    logging the message, which names the parameter and its allowed range.
+    """
+    rclpy.init(args=args)
+    node: Node | None = None
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as err:
+        rclpy.logging.get_logger('flap').fatal(str(err))
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
