@@ -19,7 +19,8 @@ setup(
     zip_safe=True,
     maintainer='flap maintainers',
     maintainer_email='flap@example.com',
-    description='Open-loop speed controller with zero-dihedral switching, recorder and flight experiments.',
+    description=('Open-loop speed controller with zero-dihedral switching, recorder and '
+                 'flight experiments.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -19,7 +19,8 @@ setup(
     zip_safe=True,
     maintainer='flap maintainers',
     maintainer_email='flap@example.com',
-    description='NSGA-II gait search over headless simulator instances, and innovization analysis.',
+    description=('NSGA-II gait search over headless simulator instances, and innovization '
+                 'analysis.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

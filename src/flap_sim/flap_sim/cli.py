@@ -11,14 +11,15 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+from collections.abc import Sequence
 from importlib.metadata import entry_points
-from typing import Sequence
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Build the top-level parser with every registered subcommand."""
     parser = argparse.ArgumentParser(
-        prog='flap', description='Flapping-wing gait exploration: simulate, optimize, analyse, fly.')
+        prog='flap',
+        description='Flapping-wing gait exploration: simulate, optimize, analyse, fly.')
     parser.add_argument('-v', '--verbose', action='store_true', help='debug logging')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND')
     for ep in sorted(entry_points(group='flap.commands'), key=lambda e: e.name):

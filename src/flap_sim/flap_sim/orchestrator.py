@@ -17,13 +17,14 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Mapping, Sequence
 
 LOG = logging.getLogger(__name__)
 
 #: The Fast DDS profile that removes the random 2.5 s participant-discovery delay.
-FAST_DISCOVERY_PROFILE = Path(__file__).resolve().parents[1] / 'config' / 'fastdds_fast_discovery.xml'
+FAST_DISCOVERY_PROFILE = (
+    Path(__file__).resolve().parents[1] / 'config' / 'fastdds_fast_discovery.xml')
 
 
 def find_fast_discovery_profile() -> Path | None:
@@ -71,7 +72,8 @@ def executable(name: str) -> str:
 class NodeProcess:
     """One node executable running as a child process; a context manager that stops it."""
 
-    def __init__(self, name: str, args: Sequence[str] = (), *, env: Mapping[str, str] | None = None,
+    def __init__(self, name: str, args: Sequence[str] = (), *,
+                 env: Mapping[str, str] | None = None,
                  log_path: str | os.PathLike[str] | None = None) -> None:
         self.name = name
         self.args = [executable(name), *args]

@@ -61,7 +61,7 @@ class WingKinematics:
 
     def __post_init__(self) -> None:
         """Reject non-finite values and a non-positive period (the box is checked separately)."""
-        for name, value in zip(GENE_NAMES, astuple(self)):
+        for name, value in zip(GENE_NAMES, astuple(self), strict=True):
             if not math.isfinite(value):
                 raise ValueError(f'{name} must be finite, got {value!r}')
         if self.period_s <= 0.0:
