@@ -23,7 +23,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('-v', '--verbose', action='store_true', help='debug logging')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND')
     for ep in sorted(entry_points(group='flap.commands'), key=lambda e: e.name):
-        register = ep.load()
+        try:
+            register = ep.load()
+        except (ImportError, AttributeError) as err:  # one broken package must not hide the rest
+            print(f'flap: subcommand {ep.name!r} unavailable: {err}', file=sys.stderr)
+            continue
         register(sub)
     return parser
 

@@ -1,0 +1,85 @@
+"""The ``flap analyze`` pipeline: runs -> merged front -> per-parameter models -> report files.
+
+Outputs in ``out_dir``: summary.json, merged_front.csv (the merged Pareto set), front.png
+(Fig. 1), parameters.png (Fig. 2), coefficients.csv and coefficients.md (Fig. 5), model.yaml
+(the gait model a controller loads with ``flap_sim.core.gait_model.load_gait_model``).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from flap_optimizer.innovization.figures import plot_front, plot_parameters
+from flap_optimizer.innovization.front import MergedFront, merge_fronts
+from flap_optimizer.innovization.models import (
+    FitSettings,
+    ParameterFits,
+    fit_parameters,
+    gait_model_from_fits,
+)
+from flap_optimizer.innovization.report import (
+    build_summary,
+    write_coefficients_csv,
+    write_coefficients_md,
+    write_merged_front_csv,
+    write_summary,
+)
+from flap_optimizer.innovization.runs import RunFront, discover
+from flap_sim.core.gait_model import GaitModel, save_gait_model
+
+LOG = logging.getLogger(__name__)
+
+#: Names of the files ``analyze`` writes.
+OUTPUT_FILES = ('summary.json', 'merged_front.csv', 'front.png', 'parameters.png',
+                'coefficients.csv', 'coefficients.md', 'model.yaml')
+
+
+@dataclass(frozen=True)
+class AnalysisResult:
+    """Everything ``analyze`` computed, and where it wrote it."""
+
+    front: MergedFront
+    fits: dict[str, ParameterFits]
+    model: GaitModel
+    summary: dict[str, Any]
+    files: dict[str, Path]
+
+
+def analyze_runs(runs: Sequence[RunFront], out_dir: str | Path,
+                 settings: FitSettings | None = None) -> AnalysisResult:
+    """Merge ``runs``, fit the models and write every output file into ``out_dir``."""
+    settings = settings or FitSettings()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    front = merge_fronts(runs)
+    LOG.info('merged front: %d points from %d run(s), %.2f-%.2f m/s', front.n_points,
+             len(front.runs), front.speed_mps.min(), front.speed_mps.max())
+    fits = fit_parameters(front, settings)
+    model = gait_model_from_fits(front, fits, settings)
+    summary = build_summary(front, fits, settings)
+    files = {
+        'summary.json': write_summary(summary, out / 'summary.json'),
+        'merged_front.csv': write_merged_front_csv(front, out / 'merged_front.csv'),
+        'front.png': plot_front(front, out / 'front.png'),
+        'parameters.png': plot_parameters(front, fits, out / 'parameters.png'),
+        'coefficients.csv': write_coefficients_csv(fits, out / 'coefficients.csv'),
+        'coefficients.md': write_coefficients_md(front, fits, summary,
+                                                 out / 'coefficients.md'),
+    }
+    save_gait_model(model, out / 'model.yaml')
+    files['model.yaml'] = out / 'model.yaml'
+    LOG.info('minimum power %.2f W at %.2f m/s; wrote %s', summary['min_power_w'],
+             summary['min_power_speed_mps'], out)
+    return AnalysisResult(front=front, fits=fits, model=model, summary=summary, files=files)
+
+
+def analyze(paths: Sequence[str | Path], out_dir: str | Path,
+            settings: FitSettings | None = None) -> AnalysisResult:
+    """Discover runs under ``paths`` (run dirs, parents, bags) and analyse them."""
+    runs = discover(paths)
+    LOG.info('found %d run(s): %s', len(runs), ', '.join(r.label for r in runs))
+    return analyze_runs(runs, out_dir, settings)

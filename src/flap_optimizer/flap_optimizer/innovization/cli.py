@@ -1,0 +1,143 @@
+"""The ``flap analyze`` and ``flap baseline`` subcommands (argument parsing only).
+
+Both are registered through the ``flap.commands`` entry points of flap_optimizer's setup.py;
+each ``register_*`` adds one subparser and sets ``func(args) -> int``. Bad input raises
+``ValueError``, which the ``flap`` dispatcher prints as one line with exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flap_optimizer.innovization.paper import PAPER_TARGET_SPEEDS_MPS
+
+LOG = logging.getLogger(__name__)
+
+
+def register_analyze(subparsers: Any) -> None:
+    """Add ``flap analyze RUN_DIR_OR_BAG... --out DIR``."""
+    p = subparsers.add_parser(
+        'analyze', help='merge optimizer runs, fit each parameter vs speed, export model.yaml',
+        description='Merge the fronts of max_speed and min_speed runs into one U-shaped '
+        'Pareto set, regress each kinematic parameter on speed with an automatically chosen '
+        "polynomial degree (and the paper's degrees for comparison), and write summary.json, "
+        'front.png, parameters.png, coefficients.csv/.md and model.yaml.')
+    p.add_argument('paths', nargs='+', metavar='RUN_DIR_OR_BAG',
+                   help='run directories, directories containing them, or rosbag2 bags')
+    p.add_argument('--out', required=True, type=Path, help='output directory')
+    p.add_argument('--selection', choices=('cv', 'aicc'), default='cv',
+                   help='degree selection: k-fold CV + one-standard-error rule, or AICc')
+    p.add_argument('--max-degree', type=int, default=None, help='highest degree tried')
+    p.add_argument('--folds', type=int, default=None, help='cross-validation folds')
+    p.add_argument('--seed', type=int, default=0, help='seed of the CV fold assignment')
+    p.set_defaults(func=_run_analyze)
+
+
+def _run_analyze(args: argparse.Namespace) -> int:
+    from flap_optimizer.innovization.analyze import analyze
+    from flap_optimizer.innovization.models import FitSettings
+
+    overrides = {k: v for k, v in (('max_degree', args.max_degree), ('folds', args.folds))
+                 if v is not None}
+    settings = FitSettings(method=args.selection, seed=args.seed, **overrides)
+    result = analyze(args.paths, args.out, settings)
+    s = result.summary
+    print(f"{s['n_points']} Pareto points, {s['speed_min_mps']:.2f}-{s['speed_max_mps']:.2f} "
+          f"m/s, minimum {s['min_power_w']:.2f} W at {s['min_power_speed_mps']:.2f} m/s "
+          f"(paper 24 W at 10.7 m/s); wrote {args.out}")
+    return 0
+
+
+def register_baseline(subparsers: Any) -> None:
+    """Add ``flap baseline --targets ... --evaluations N --out DIR [--front DIR]``."""
+    p = subparsers.add_parser(
+        'baseline', help='single-objective min-power runs at fixed speeds, against the front',
+        description='For each target speed run a GA minimizing power with the speed held '
+        'within a tolerance and level flight required; write baseline.csv and baseline.png '
+        'with the verdict "dominated" or "not dominated" by the merged front.')
+    p.add_argument('--targets', default=','.join(f'{v:g}' for v in PAPER_TARGET_SPEEDS_MPS),
+                   help="comma-separated target speeds in m/s (default: the paper's)")
+    p.add_argument('--evaluations', type=int, default=None,
+                   help='evaluations per target (default: what NSGA-II spent per front point, '
+                   'from --front)')
+    p.add_argument('--out', required=True, type=Path, help='output directory')
+    p.add_argument('--front', type=Path, default=None, metavar='FRONT_SUMMARY_DIR',
+                   help='an analyze output directory (summary.json, merged_front.csv)')
+    p.add_argument('--tolerance-mps', type=float, default=0.25, help='|speed - target| bound')
+    p.add_argument('--population', type=int, default=0, help='GA population (0: automatic)')
+    p.add_argument('--seed', type=int, default=0, help='seed of the first target')
+    p.add_argument('--threads', type=int, default=None, help='evaluation threads')
+    p.add_argument('--duration-s', type=float, default=None, help='flight duration override')
+    p.add_argument('--window-s', type=float, default=None, help='averaging window override')
+    p.set_defaults(func=_run_baseline)
+
+
+def parse_targets(text: str) -> list[float]:
+    """Parse ``'8,10,11'`` into speeds; ``ValueError`` on anything else."""
+    try:
+        targets = [float(t) for t in text.split(',') if t.strip()]
+    except ValueError:
+        raise ValueError(f'--targets must be comma-separated numbers, got {text!r}') from None
+    if not targets or any(not np.isfinite(t) or t <= 0.0 for t in targets):
+        raise ValueError(f'--targets must be positive finite speeds, got {text!r}')
+    return targets
+
+
+def load_front_dir(path: Path) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
+    """Read an analyze output directory: (summary, front speeds, front powers)."""
+    try:
+        summary = json.loads((path / 'summary.json').read_text(encoding='utf-8'))
+        with (path / 'merged_front.csv').open(newline='', encoding='utf-8') as handle:
+            rows = list(csv.DictReader(handle))
+        speed = np.array([float(r['speed_mps']) for r in rows])
+        power = np.array([float(r['power_w']) for r in rows])
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ValueError(f'{path}: not an analyze output directory: {err}') from None
+    return summary, speed, power
+
+
+def _run_baseline(args: argparse.Namespace) -> int:
+    from flap_optimizer.innovization.baseline import (
+        BaselineSettings,
+        default_evaluator,
+        run_baselines,
+        write_baseline_csv,
+    )
+    from flap_optimizer.innovization.figures import plot_baseline
+    from flap_sim.core.protocol import EvaluationProtocol
+
+    targets = parse_targets(args.targets)
+    summary, front_speed, front_power = (None, None, None)
+    if args.front is not None:
+        summary, front_speed, front_power = load_front_dir(args.front)
+    evaluations = args.evaluations
+    if evaluations is None:
+        per_point = (summary or {}).get('evaluations', {}).get('per_front_point')
+        if not per_point:
+            raise ValueError('give --evaluations, or --front with a summary.json that knows '
+                             'the evaluations per front point')
+        evaluations = int(round(per_point))
+        LOG.info('budget: %d evaluations per target (NSGA-II spent that per front point)',
+                 evaluations)
+    settings = BaselineSettings(evaluations=evaluations, tolerance_mps=args.tolerance_mps,
+                                population=args.population, seed=args.seed)
+    protocol_kw = {k: v for k, v in (('duration_s', args.duration_s),
+                                     ('window_s', args.window_s)) if v is not None}
+    evaluator = default_evaluator(EvaluationProtocol(**protocol_kw), threads=args.threads)
+    results = run_baselines(targets, evaluator, settings, front_speed, front_power)
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_baseline_csv(results, args.out / 'baseline.csv')
+    plot_baseline([r.as_row() for r in results], args.out / 'baseline.png',
+                  front_speed, front_power)
+    for r in results:
+        print(f'target {r.target_mps:g} m/s: ' + (
+            f'{r.power_w:.2f} W at {r.speed_mps:.2f} m/s, {r.verdict}' if r.found
+            else 'no feasible gait'))
+    return 0

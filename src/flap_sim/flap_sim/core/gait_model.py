@@ -1,0 +1,278 @@
+"""The speed -> wing-kinematics model from innovization (model.yaml): dataclasses, load and save.
+
+A gait model holds, for each of the 8 genes, a polynomial of flight speed (m/s) in plain
+ascending powers (``c0 + c1 v + c2 v**2 + ...``, as in the paper's Fig. 5) whose output is the
+gene in SI units (radians, seconds, phase fractions). It is valid on ``speed_domain_mps``, the
+speed range of the Pareto set it was fitted on: outside it the speed is clamped, and every output
+is clipped into the design box, so a controller never commands an untested gait.
+
+YAML layout (``format: flap-gait-model/1``)::
+
+    format: flap-gait-model/1
+    speed_domain_mps: [lo, hi]
+    parameters:
+      period_s: {degree: 2, coefficients: [c0, c1, c2], unit: s, r2: 0.93, cv_rmse: 0.01}
+      ...          # every name of GENE_NAMES exactly once
+
+Extra top-level keys (``source``, ``selection``...) are kept as ``metadata``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER, GENE_IS_ANGLE, GENE_NAMES
+
+#: Format tag of the model file; bump it when the layout changes.
+MODEL_FORMAT = 'flap-gait-model/1'
+
+
+def default_unit(name: str) -> str:
+    """Return the SI unit of gene ``name`` (``rad``, ``s`` or ``1`` for phase fractions)."""
+    if name not in GENE_NAMES:
+        raise ValueError(f'unknown gene {name!r}; expected one of {", ".join(GENE_NAMES)}')
+    index = GENE_NAMES.index(name)
+    if GENE_IS_ANGLE[index]:
+        return 'rad'
+    return 's' if name == 'period_s' else '1'
+
+
+@dataclass(frozen=True)
+class ParameterModel:
+    """One gene as a polynomial of speed, with the quality of its fit.
+
+    Parameters
+    ----------
+    degree : int
+        Polynomial degree (>= 0); ``len(coefficients) == degree + 1``.
+    coefficients : tuple of float
+        Ascending powers of speed in m/s; output in ``unit``.
+    unit : str
+        SI unit of the output (``rad``, ``s`` or ``1``).
+    r2 : float
+        Coefficient of determination on the fitted Pareto set (may be NaN when undefined).
+    cv_rmse : float
+        Cross-validated root-mean-square error in ``unit`` (may be NaN when undefined).
+    """
+
+    degree: int
+    coefficients: tuple[float, ...]
+    unit: str
+    r2: float = math.nan
+    cv_rmse: float = math.nan
+
+    def __post_init__(self) -> None:
+        """Check the degree, the coefficient count and that every coefficient is finite."""
+        if isinstance(self.degree, bool) or not isinstance(self.degree, (int, np.integer)):
+            raise ValueError(f'degree must be an integer, got {self.degree!r}')
+        if self.degree < 0:
+            raise ValueError(f'degree must be >= 0, got {self.degree}')
+        coefficients = tuple(float(c) for c in self.coefficients)
+        object.__setattr__(self, 'coefficients', coefficients)
+        object.__setattr__(self, 'degree', int(self.degree))
+        if len(coefficients) != self.degree + 1:
+            raise ValueError(
+                f'degree {self.degree} needs {self.degree + 1} coefficients, '
+                f'got {len(coefficients)}')
+        if not all(math.isfinite(c) for c in coefficients):
+            raise ValueError(f'coefficients must be finite, got {list(coefficients)}')
+        if not isinstance(self.unit, str) or not self.unit:
+            raise ValueError(f'unit must be a non-empty string, got {self.unit!r}')
+
+    def evaluate(self, speed_mps: float | np.ndarray) -> np.ndarray:
+        """Evaluate the polynomial (no clamping, no clipping) at ``speed_mps``."""
+        return np.polynomial.polynomial.polyval(
+            np.asarray(speed_mps, dtype=np.float64), np.asarray(self.coefficients))
+
+
+@dataclass(frozen=True)
+class GaitModel:
+    """Speed -> the 8 genes, valid on ``speed_domain_mps``.
+
+    Parameters
+    ----------
+    speed_domain_mps : tuple of float
+        ``(lo, hi)`` finite, ``0 <= lo <= hi``: the speeds the model was fitted on.
+    parameters : mapping of str to ParameterModel
+        One entry per name of ``GENE_NAMES`` (stored in that order).
+    metadata : mapping
+        Free-form provenance (fit method, sources); not used for evaluation.
+    """
+
+    speed_domain_mps: tuple[float, float]
+    parameters: Mapping[str, ParameterModel]
+    metadata: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        """Check the domain and that ``parameters`` names each gene exactly once."""
+        domain = tuple(self.speed_domain_mps)
+        if len(domain) != 2:
+            raise ValueError(f'speed_domain_mps must be [lo, hi], got {list(domain)}')
+        lo, hi = (float(v) for v in domain)
+        if not (math.isfinite(lo) and math.isfinite(hi)) or lo < 0.0 or lo > hi:
+            raise ValueError(
+                f'speed_domain_mps must be finite with 0 <= lo <= hi, got [{lo}, {hi}]')
+        object.__setattr__(self, 'speed_domain_mps', (lo, hi))
+        missing = [n for n in GENE_NAMES if n not in self.parameters]
+        if missing:
+            raise ValueError(f'parameters missing gene(s): {", ".join(missing)}')
+        extra = [n for n in self.parameters if n not in GENE_NAMES]
+        if extra:
+            raise ValueError(f'parameters has unknown gene(s): {", ".join(map(str, extra))}')
+        for name in GENE_NAMES:
+            if not isinstance(self.parameters[name], ParameterModel):
+                raise ValueError(f'parameters[{name!r}] must be a ParameterModel')
+        object.__setattr__(
+            self, 'parameters', {name: self.parameters[name] for name in GENE_NAMES})
+        object.__setattr__(self, 'metadata', dict(self.metadata))
+
+    def clamp_speed(self, speed_mps: float) -> tuple[float, bool]:
+        """Clamp ``speed_mps`` into the domain; return ``(clamped, was_clamped)``.
+
+        Raises
+        ------
+        ValueError
+            If ``speed_mps`` is NaN.
+        """
+        v = float(speed_mps)
+        if math.isnan(v):
+            raise ValueError('speed_mps must not be NaN')
+        lo, hi = self.speed_domain_mps
+        clamped = min(max(v, lo), hi)
+        return clamped, clamped != v
+
+    def kinematics(self, speed_mps: float) -> np.ndarray:
+        """Return the 8 genes (SI, ``GENE_NAMES`` order) for ``speed_mps``.
+
+        The speed is clamped into ``speed_domain_mps`` and each gene clipped into the design
+        box, so the result is always finite and flyable-by-construction.
+
+        Raises
+        ------
+        ValueError
+            If ``speed_mps`` is NaN.
+        """
+        v, _ = self.clamp_speed(speed_mps)
+        genes = np.array([float(self.parameters[n].evaluate(v)) for n in GENE_NAMES])
+        genes = np.where(np.isfinite(genes), genes, 0.5 * (DESIGN_LOWER + DESIGN_UPPER))
+        return np.clip(genes, DESIGN_LOWER, DESIGN_UPPER)
+
+
+def model_to_dict(model: GaitModel) -> dict[str, Any]:
+    """Return the YAML-ready dictionary of ``model``."""
+    data: dict[str, Any] = {
+        'format': MODEL_FORMAT,
+        'speed_domain_mps': [float(v) for v in model.speed_domain_mps],
+        'parameters': {},
+    }
+    for name, p in model.parameters.items():
+        data['parameters'][name] = {
+            'degree': p.degree,
+            'coefficients': [float(c) for c in p.coefficients],
+            'unit': p.unit,
+            'r2': _plain_float(p.r2),
+            'cv_rmse': _plain_float(p.cv_rmse),
+        }
+    for key, value in model.metadata.items():
+        if key not in data:
+            data[key] = value
+    return data
+
+
+def model_from_dict(data: Any) -> GaitModel:
+    """Build a ``GaitModel`` from a parsed YAML mapping; ``ValueError`` names what is wrong."""
+    if not isinstance(data, Mapping):
+        raise ValueError('gait model must be a YAML mapping')
+    tag = data.get('format')
+    if tag != MODEL_FORMAT:
+        raise ValueError(f'format must be {MODEL_FORMAT!r}, got {tag!r}')
+    domain = data.get('speed_domain_mps')
+    if not isinstance(domain, (list, tuple)) or len(domain) != 2:
+        raise ValueError(f'speed_domain_mps must be a list [lo, hi], got {domain!r}')
+    domain_f = tuple(_as_float(v, 'speed_domain_mps') for v in domain)
+    params = data.get('parameters')
+    if not isinstance(params, Mapping):
+        raise ValueError('parameters must be a mapping from gene name to its polynomial')
+    models: dict[str, ParameterModel] = {}
+    for name, entry in params.items():
+        where = f'parameters.{name}'
+        if not isinstance(entry, Mapping):
+            raise ValueError(f'{where} must be a mapping')
+        for key in ('degree', 'coefficients'):
+            if key not in entry:
+                raise ValueError(f'{where}.{key} is missing')
+        coefficients = entry['coefficients']
+        if not isinstance(coefficients, (list, tuple)):
+            raise ValueError(f'{where}.coefficients must be a list')
+        degree = entry['degree']
+        if isinstance(degree, bool) or not isinstance(degree, int):
+            raise ValueError(f'{where}.degree must be an integer, got {degree!r}')
+        try:
+            models[str(name)] = ParameterModel(
+                degree=degree,
+                coefficients=tuple(
+                    _as_float(c, f'{where}.coefficients') for c in coefficients),
+                unit=str(entry.get('unit') or _unit_or_raise(str(name), where)),
+                r2=_as_float(entry.get('r2', math.nan), f'{where}.r2', allow_nan=True),
+                cv_rmse=_as_float(
+                    entry.get('cv_rmse', math.nan), f'{where}.cv_rmse', allow_nan=True),
+            )
+        except ValueError as err:
+            raise ValueError(f'{where}: {err}') from None
+    metadata = {k: v for k, v in data.items()
+                if k not in ('format', 'speed_domain_mps', 'parameters')}
+    return GaitModel(speed_domain_mps=(domain_f[0], domain_f[1]), parameters=models,
+                     metadata=metadata)
+
+
+def load_gait_model(path: str | Path) -> GaitModel:
+    """Read a model.yaml; ``ValueError`` names the file and what is wrong with it."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except OSError as err:
+        raise ValueError(f'{path}: cannot read gait model: {err}') from None
+    except yaml.YAMLError as err:
+        raise ValueError(f'{path}: not valid YAML: {err}') from None
+    try:
+        return model_from_dict(data)
+    except ValueError as err:
+        raise ValueError(f'{path}: {err}') from None
+
+
+def save_gait_model(model: GaitModel, path: str | Path) -> None:
+    """Write ``model`` to ``path`` as YAML (coefficients at full double precision)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = yaml.safe_dump(model_to_dict(model), sort_keys=False, default_flow_style=None)
+    path.write_text(text, encoding='utf-8')
+
+
+def _plain_float(value: float) -> float | None:
+    v = float(value)
+    return v if math.isfinite(v) else None
+
+
+def _unit_or_raise(name: str, where: str) -> str:
+    try:
+        return default_unit(name)
+    except ValueError:
+        raise ValueError(f'{where}: unknown gene {name!r}') from None
+
+
+def _as_float(value: Any, where: str, allow_nan: bool = False) -> float:
+    if value is None and allow_nan:
+        return math.nan
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f'{where} must be a number, got {value!r}')
+    v = float(value)
+    if not math.isfinite(v) and not (allow_nan and math.isnan(v)):
+        raise ValueError(f'{where} must be finite, got {value!r}')
+    return v

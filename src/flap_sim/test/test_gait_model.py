@@ -1,0 +1,194 @@
+"""Tests of the gait model file (model.yaml): round trip, every malformed case, safe outputs."""
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from flap_sim.core.gait_model import (
+    MODEL_FORMAT,
+    GaitModel,
+    ParameterModel,
+    load_gait_model,
+    model_to_dict,
+    save_gait_model,
+)
+from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER, GENE_NAMES
+
+
+def _model() -> GaitModel:
+    mid = 0.5 * (DESIGN_LOWER + DESIGN_UPPER)
+    params = {}
+    for i, name in enumerate(GENE_NAMES):
+        # a steep cubic so that outputs leave the box outside the domain and near its ends
+        params[name] = ParameterModel(degree=3, coefficients=(mid[i], 0.01, -0.002, 1e-4),
+                                      unit='rad', r2=0.9, cv_rmse=0.01)
+    return GaitModel(speed_domain_mps=(6.0, 28.0), parameters=params,
+                     metadata={'selection': {'method': 'cv'}})
+
+
+def _write(tmp_path, data):
+    path = tmp_path / 'model.yaml'
+    path.write_text(yaml.safe_dump(data), encoding='utf-8')
+    return path
+
+
+def test_round_trip_preserves_every_number(tmp_path):
+    model = _model()
+    save_gait_model(model, tmp_path / 'm.yaml')
+    loaded = load_gait_model(tmp_path / 'm.yaml')
+    assert loaded.speed_domain_mps == model.speed_domain_mps
+    assert loaded.parameters == model.parameters
+    assert loaded.metadata['selection'] == {'method': 'cv'}
+    for v in (6.0, 10.3, 27.9):
+        np.testing.assert_array_equal(loaded.kinematics(v), model.kinematics(v))
+
+
+def test_undefined_fit_stats_round_trip_as_nan(tmp_path):
+    model = _model()
+    params = dict(model.parameters)
+    params['period_s'] = ParameterModel(degree=0, coefficients=(0.5,), unit='s')
+    save_gait_model(GaitModel((6.0, 28.0), params), tmp_path / 'm.yaml')
+    loaded = load_gait_model(tmp_path / 'm.yaml').parameters['period_s']
+    assert math.isnan(loaded.r2) and math.isnan(loaded.cv_rmse)
+
+
+def _mutations():
+    def drop_gene(d):
+        del d['parameters']['period_s']
+
+    def bad_format(d):
+        d['format'] = 'flap-gait-model/0'
+
+    def no_format(d):
+        del d['format']
+
+    def count(d):
+        d['parameters']['period_s']['coefficients'] = [0.5, 0.1]
+
+    def nan_coef(d):
+        d['parameters']['period_s']['coefficients'][1] = float('nan')
+
+    def inf_coef(d):
+        d['parameters']['period_s']['coefficients'][1] = float('inf')
+
+    def text_coef(d):
+        d['parameters']['period_s']['coefficients'][1] = 'x'
+
+    def float_degree(d):
+        d['parameters']['period_s']['degree'] = 3.0
+
+    def negative_degree(d):
+        d['parameters']['period_s']['degree'] = -1
+
+    def no_degree(d):
+        del d['parameters']['period_s']['degree']
+
+    def reversed_domain(d):
+        d['speed_domain_mps'] = [20.0, 10.0]
+
+    def nan_domain(d):
+        d['speed_domain_mps'] = [float('nan'), 10.0]
+
+    def short_domain(d):
+        d['speed_domain_mps'] = [10.0]
+
+    def negative_domain(d):
+        d['speed_domain_mps'] = [-1.0, 10.0]
+
+    def unknown_gene(d):
+        d['parameters']['wing_colour'] = dict(d['parameters']['period_s'])
+
+    def params_not_mapping(d):
+        d['parameters'] = [1, 2]
+
+    return {
+        'missing gene': (drop_gene, 'period_s'),
+        'wrong format': (bad_format, 'format'),
+        'no format': (no_format, 'format'),
+        'coefficient count': (count, 'coefficients'),
+        'nan coefficient': (nan_coef, 'finite'),
+        'inf coefficient': (inf_coef, 'finite'),
+        'text coefficient': (text_coef, 'number'),
+        'float degree': (float_degree, 'degree'),
+        'negative degree': (negative_degree, 'degree'),
+        'missing degree': (no_degree, 'degree'),
+        'reversed domain': (reversed_domain, 'speed_domain_mps'),
+        'nan domain': (nan_domain, 'speed_domain_mps'),
+        'short domain': (short_domain, 'speed_domain_mps'),
+        'negative domain': (negative_domain, 'speed_domain_mps'),
+        'unknown gene': (unknown_gene, 'wing_colour'),
+        'parameters not a mapping': (params_not_mapping, 'parameters'),
+    }
+
+
+@pytest.mark.parametrize('case', sorted(_mutations()))
+def test_malformed_file_raises_naming_the_problem(tmp_path, case):
+    mutate, needle = _mutations()[case]
+    data = model_to_dict(_model())
+    mutate(data)
+    path = _write(tmp_path, data)
+    with pytest.raises(ValueError, match=needle):
+        load_gait_model(path)
+
+
+def test_not_yaml_or_missing_file_raise_value_error(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('format: [unclosed', encoding='utf-8')
+    with pytest.raises(ValueError, match='YAML'):
+        load_gait_model(bad)
+    with pytest.raises(ValueError, match='cannot read'):
+        load_gait_model(tmp_path / 'absent.yaml')
+    (tmp_path / 'list.yaml').write_text('- 1\n', encoding='utf-8')
+    with pytest.raises(ValueError, match='mapping'):
+        load_gait_model(tmp_path / 'list.yaml')
+
+
+def test_format_tag_is_written():
+    assert model_to_dict(_model())['format'] == MODEL_FORMAT
+
+
+@pytest.mark.parametrize('speed', [-1e300, -5.0, 0.0, 6.0, 13.7, 28.0, 40.0, 1e300,
+                                   math.inf, -math.inf])
+def test_kinematics_always_finite_and_inside_the_box(speed):
+    genes = _model().kinematics(speed)
+    assert genes.shape == (8,)
+    assert np.all(np.isfinite(genes))
+    assert np.all(genes >= DESIGN_LOWER) and np.all(genes <= DESIGN_UPPER)
+
+
+def test_kinematics_clips_an_out_of_box_polynomial():
+    params = {n: ParameterModel(1, (100.0, 10.0), 'rad') for n in GENE_NAMES}
+    model = GaitModel((5.0, 10.0), params)
+    np.testing.assert_array_equal(model.kinematics(7.0), DESIGN_UPPER)
+
+
+def test_kinematics_evaluates_ascending_powers_at_the_clamped_speed():
+    model = _model()
+    c = model.parameters['period_s'].coefficients
+    v = 12.0
+    expected = c[0] + c[1] * v + c[2] * v ** 2 + c[3] * v ** 3
+    assert model.kinematics(v)[GENE_NAMES.index('period_s')] == pytest.approx(expected)
+    np.testing.assert_array_equal(model.kinematics(100.0), model.kinematics(28.0))
+    np.testing.assert_array_equal(model.kinematics(1.0), model.kinematics(6.0))
+
+
+def test_clamp_speed_reports_clamping_and_rejects_nan():
+    model = _model()
+    assert model.clamp_speed(10.0) == (10.0, False)
+    assert model.clamp_speed(3.0) == (6.0, True)
+    assert model.clamp_speed(math.inf) == (28.0, True)
+    with pytest.raises(ValueError, match='NaN'):
+        model.clamp_speed(math.nan)
+    with pytest.raises(ValueError, match='NaN'):
+        model.kinematics(math.nan)
+
+
+def test_dataclass_validation():
+    with pytest.raises(ValueError, match='coefficients'):
+        ParameterModel(2, (1.0,), 'rad')
+    with pytest.raises(ValueError, match='missing'):
+        GaitModel((1.0, 2.0), {})
+    with pytest.raises(ValueError, match='speed_domain_mps'):
+        GaitModel((3.0, 2.0), dict(_model().parameters))
