@@ -1,0 +1,159 @@
+"""The ``flap evaluate`` and ``flap bench`` subcommands of flap_sim."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import time
+from dataclasses import asdict, replace
+
+import numpy as np
+
+from flap_sim.core.aircraft import load_aircraft
+from flap_sim.core.batch import default_threads, evaluate_batch, fly_batch
+from flap_sim.core.evaluation import result_from_raw
+from flap_sim.core.kinematics import (
+    CLI_NAMES,
+    DESIGN_LOWER,
+    DESIGN_UPPER,
+    GENE_IS_ANGLE,
+    check_genes_in_box,
+)
+from flap_sim.core.protocol import EvaluationProtocol
+from flap_sim.core.reference import TRAJECTORY_COLUMNS, evaluate_reference
+from flap_sim.core.units import deg_to_rad, rad_to_deg
+
+#: Default gait (CLI units): flies level near 11 m/s with the default aircraft and protocol.
+DEFAULT_GAIT: dict[str, float] = {
+    'a_di_deg': 27.605, 'p_di_s': 0.4233, 'r_twi_deg': 2.239, 'a_twi_deg': 1.427,
+    'phase_twi': 0.3954, 'r_twe_deg': -2.778, 'a_twe_deg': 12.965, 'phase_twe': 0.3369,
+}
+
+
+def parse_gait(assignments: list[str]) -> np.ndarray:
+    """Turn ``name=value`` strings (``CLI_NAMES``) into 8 SI genes; missing names: defaults."""
+    values = dict(DEFAULT_GAIT)
+    for item in assignments:
+        name, sep, text = item.partition('=')
+        if not sep or name not in CLI_NAMES:
+            raise ValueError(f'unknown gait parameter {item!r}; expected one of '
+                             f'{", ".join(CLI_NAMES)} as name=value')
+        try:
+            values[name] = float(text)
+        except ValueError:
+            raise ValueError(f'{name}: not a number: {text!r}') from None
+    genes = np.array([deg_to_rad(values[n]) if a else values[n]
+                      for n, a in zip(CLI_NAMES, GENE_IS_ANGLE, strict=True)])
+    for i, name in enumerate(CLI_NAMES):
+        lo, hi = DESIGN_LOWER[i], DESIGN_UPPER[i]
+        if GENE_IS_ANGLE[i]:
+            lo, hi = rad_to_deg(lo), rad_to_deg(hi)
+        if not math.isfinite(values[name]) or not lo - 1e-9 <= values[name] <= hi + 1e-9:
+            raise ValueError(f'{name}={values[name]!r} outside the allowed range '
+                             f'[{lo:g}, {hi:g}]')
+    check_genes_in_box(genes)
+    return genes
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    genes = parse_gait(args.gait)
+    aircraft = load_aircraft(args.aircraft)
+    protocol = EvaluationProtocol()
+    if args.reference:
+        result = evaluate_reference(genes, protocol, aircraft)
+        traj = None
+    else:
+        every = 10 if args.trajectory else 0
+        start = time.perf_counter()
+        raw, _, traj = fly_batch(genes[None, :], protocol, aircraft, record_every=every)
+        result = result_from_raw(raw[0], protocol, time.perf_counter() - start)
+    if args.trajectory:
+        if traj is None:
+            raise ValueError('--trajectory is not available with --reference')
+        rows = traj[0][: int(result.sim_time_s / protocol.dt_s) // 10 + 1]
+        with open(args.trajectory, 'w', newline='', encoding='utf-8') as handle:
+            writer = csv.writer(handle)
+            writer.writerow(TRAJECTORY_COLUMNS)
+            writer.writerows(rows.tolist())
+    out = asdict(result)
+    shown = [rad_to_deg(g) if a else float(g) for g, a in zip(genes, GENE_IS_ANGLE, strict=True)]
+    out['genes'] = dict(zip(CLI_NAMES, shown, strict=True))
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        for key, value in out.items():
+            print(f'{key}: {value}')
+    return 0
+
+
+def register_evaluate(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``flap evaluate``."""
+    p = subparsers.add_parser(
+        'evaluate', help='evaluate one gait with the default protocol',
+        description='Evaluate one gait (60 s flight, last 20 s measured). Gait parameters as '
+        'name=value: ' + ', '.join(f'{k} (default {v:g})' for k, v in DEFAULT_GAIT.items()))
+    p.add_argument('gait', nargs='*', help='name=value (angles in degrees)')
+    p.add_argument('--json', action='store_true', help='print JSON')
+    p.add_argument('--trajectory', metavar='FILE.csv', help='write a time series (every 10 ms)')
+    p.add_argument('--aircraft', metavar='FILE.yaml', help='aircraft parameters')
+    p.add_argument('--reference', action='store_true', help='use the (slow) scalar reference')
+    p.set_defaults(func=_evaluate)
+
+
+def _bench(args: argparse.Namespace) -> int:
+    cores = int(args.cores) if args.cores else default_threads()
+    if cores < 1:
+        raise ValueError(f'cores={cores} outside the allowed range [1, {default_threads()}]')
+    protocol = EvaluationProtocol()
+    rng = np.random.default_rng(0)
+    base = np.array([parse_gait([])])
+    genes = np.repeat(base, args.population, axis=0)
+    genes[:, 1] = rng.uniform(0.5, 0.7, args.population)  # all fly the whole 60 s
+    start = time.perf_counter()
+    evaluate_batch(genes[:1], replace(protocol, duration_s=0.1, window_s=0.05), threads=1)
+    compile_s = time.perf_counter() - start
+    start = time.perf_counter()
+    results = evaluate_batch(genes, protocol, threads=cores)
+    batch_s = time.perf_counter() - start
+    sim_s = sum(r.sim_time_s for r in results)
+    short = replace(protocol, duration_s=args.reference_seconds,
+                    window_s=min(protocol.window_s, 0.5 * args.reference_seconds))
+    start = time.perf_counter()
+    ref = evaluate_reference(genes[0], short)
+    ref_s = time.perf_counter() - start
+    batch_rate = sim_s / batch_s / cores
+    ref_rate = ref.sim_time_s / ref_s
+    out = {
+        'cores': cores,
+        'population': args.population,
+        'jit_compile_or_cache_load_s': compile_s,
+        'batch_wall_s': batch_s,
+        'batch_evals_per_s_per_core': len(results) / batch_s / cores,
+        'batch_sim_seconds_per_s_per_core': batch_rate,
+        'reference_sim_seconds_per_s_per_core': ref_rate,
+        'reference_evals_per_s_per_core': ref_rate / protocol.duration_s,
+        'reference_note': f'reference timed on a {args.reference_seconds:g} s flight, scaled '
+                          f'to the {protocol.duration_s:g} s protocol by simulated seconds',
+        'speedup': batch_rate / ref_rate,
+        'strips_per_half_wing': 10,
+        'dt_s': protocol.dt_s,
+    }
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        for key, value in out.items():
+            print(f'{key}: {value}')
+    return 0
+
+
+def register_bench(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``flap bench``."""
+    p = subparsers.add_parser('bench', help='batch-engine and reference throughput')
+    p.add_argument('--json', action='store_true', help='print JSON')
+    p.add_argument('--cores', type=int, default=None, help='threads for the batch engine')
+    p.add_argument('--population', type=int, default=8, help='gaits in the batch')
+    p.add_argument('--reference-seconds', type=float, default=0.5,
+                   help='simulated seconds for timing the reference')
+    p.set_defaults(func=_bench)

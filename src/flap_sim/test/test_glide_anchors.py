@@ -1,0 +1,85 @@
+"""Wings-fixed glide, lift and stall anchors of PHYSICS.md (checked first)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from flap_sim.core.aero import section_coefficients, stall_scale_rad
+from flap_sim.core.aircraft import Aircraft
+from flap_sim.core.batch import evaluate_batch
+from flap_sim.core.dynamics import evaluate_loads, model_params
+from flap_sim.core.protocol import EvaluationProtocol
+from flap_sim.core.trim import glide_trim, trim_speed
+
+AC = Aircraft()
+ZERO = np.zeros(3)
+
+
+def _cl(alpha: float) -> float:
+    return section_coefficients(
+        alpha, math.sin(alpha), math.cos(alpha), AC.wing_lift_slope_per_rad,
+        AC.zero_lift_angle_rad, AC.profile_drag, 0.0, AC.stall_angle_rad,
+        stall_scale_rad(AC.stall_width_rad))[0]
+
+
+def test_glide_polar_best_lift_to_drag_and_sink():
+    speeds = np.arange(7.0, 12.01, 0.1)
+    ld = np.array([glide_trim(v).lift_to_drag for v in speeds])
+    best = int(np.argmax(ld))
+    assert 12.0 <= ld[best] <= 16.0
+    assert 7.5 - 0.05 <= speeds[best] <= 8.5 + 0.05
+    assert 0.8 <= glide_trim(11.0).sink_mps <= 1.2
+
+
+def test_glide_trim_at_11_mps_and_tail_trimmed_speed():
+    trim = glide_trim(11.0)
+    assert math.degrees(trim.alpha_rad) == pytest.approx(2.6, abs=0.3)
+    assert trim.lift_to_drag == pytest.approx(11.3, abs=0.5)
+    assert trim_speed().speed_mps == pytest.approx(11.0, abs=0.5)
+
+
+def test_free_glide_wings_fixed_settles_near_trim():
+    protocol = EvaluationProtocol(duration_s=60.0, window_s=20.0, altitude_band_m=1000.0)
+    (res,) = evaluate_batch(np.array([[0.0, 0.5, 0, 0, 0, 0, 0, 0]]), protocol)
+    assert res.status == 'ok'
+    sink = -res.altitude_change_m / res.window_s
+    assert 10.0 <= res.speed_mps <= 12.0
+    assert 0.8 <= sink <= 1.2
+
+
+def test_level_lift_requirement():
+    w = AC.weight_n
+    for speed, cl in ((11.0, 0.423), (10.7, 0.447), (8.0, 0.80)):
+        need = w / (0.5 * AC.air_density_kgpm3 * speed ** 2 * AC.wing_area_m2)
+        assert need == pytest.approx(cl, abs=0.005)
+
+
+def test_static_lift_all_strips_at_cl_0423():
+    params = model_params(Aircraft(tail_area_m2=0.0, fuselage_drag_area_m2=0.0))
+    alpha = 0.423 / AC.wing_lift_slope_per_rad + AC.zero_lift_angle_rad
+    state = np.array([0.0, 0.0, alpha, 11.0, 0.0, 0.0])
+    loads = evaluate_loads(0.0, state, (ZERO, ZERO, ZERO), params, with_joint_loads=False)
+    lift = loads.wing_lift_coefficient * 0.5 * AC.air_density_kgpm3 * 11.0 ** 2 * AC.wing_area_m2
+    assert lift == pytest.approx(12.75, rel=0.005)
+
+
+def test_strip_lift_slope():
+    assert AC.wing_lift_slope_per_rad == pytest.approx(5.09, abs=0.005)
+    h = 1e-6
+    slope = (_cl(0.02 + h) - _cl(0.02 - h)) / (2 * h)
+    assert slope == pytest.approx(5.09, rel=0.002)
+
+
+def test_stall_speed():
+    alphas = np.radians(np.linspace(0.0, 20.0, 2001))
+    cl_max = max(_cl(a) for a in alphas)
+    assert 1.0 <= cl_max <= 1.2
+    v_stall = math.sqrt(2 * AC.weight_n / (AC.air_density_kgpm3 * AC.wing_area_m2 * cl_max))
+    assert 6.5 <= v_stall <= 7.2
+
+
+def test_polar_is_continuous():
+    alphas = np.radians(np.linspace(-90.0, 90.0, 20001))
+    cl = np.array([_cl(a) for a in alphas])
+    assert np.max(np.abs(np.diff(cl))) < 0.01
