@@ -1,0 +1,117 @@
+"""``flap optimize`` and ``flap resume``: NSGA-II gait searches from an experiment spec.
+
+``--backend ros`` (the default) runs the optimizer node in this process: it starts N headless
+``sim`` instances (or uses running ones, ``--instances-namespaces``), sends each generation as
+EvaluateKinematics goals and publishes /optimizer/generation live. ``--backend local`` evaluates
+in-process with ``evaluate_batch`` (no ROS). Both give identical results for one seed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+from typing import Any
+
+from flap_optimizer.core.backend import Backend
+from flap_optimizer.core.config import BACKENDS, EXPERIMENTS, ExperimentConfig, load_config
+
+LOG = logging.getLogger(__name__)
+
+
+def _add_backend_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--backend', choices=BACKENDS, help='evaluation backend (default: config, ros)')
+    p.add_argument('--instances', type=int, help='sim instances / local threads (0 = cores)')
+    p.add_argument('--instances-namespaces', metavar='NS,NS',
+                   help='use already running sim instances, e.g. /sim0,/sim1')
+
+
+def register_optimize(subparsers: Any) -> None:
+    """Add ``flap optimize``."""
+    p = subparsers.add_parser('optimize', help='run NSGA-II gait searches from a spec',
+                              description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--config', required=True, help='experiment spec YAML (config/paper.yaml)')
+    p.add_argument('--out', required=True, help='output directory')
+    _add_backend_args(p)
+    p.add_argument('--runs', type=int, help='runs per experiment')
+    p.add_argument('--population', type=int, help='population size')
+    p.add_argument('--generations', type=int, help='generations')
+    p.add_argument('--seed', type=int, help='master seed')
+    p.add_argument('--experiments', help=f'comma-separated subset of {",".join(EXPERIMENTS)}')
+    p.set_defaults(func=optimize)
+
+
+def register_resume(subparsers: Any) -> None:
+    """Add ``flap resume``."""
+    p = subparsers.add_parser('resume', help='continue an interrupted flap optimize output dir')
+    p.add_argument('out', help='output directory of flap optimize')
+    _add_backend_args(p)
+    p.set_defaults(func=resume)
+
+
+def _evaluation_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    return {'evaluation__backend': args.backend, 'evaluation__instances': args.instances}
+
+
+def _namespaces(args: argparse.Namespace) -> list[str] | None:
+    if not args.instances_namespaces:
+        return None
+    names = [n.strip() for n in args.instances_namespaces.split(',') if n.strip()]
+    for n in names:
+        if not n.startswith('/'):
+            raise ValueError(f'--instances-namespaces entry {n!r} must start with /')
+    return names
+
+
+def optimize(args: argparse.Namespace) -> int:
+    """Run every experiment of the spec, with command-line overrides."""
+    config = load_config(args.config)
+    experiments = None
+    if args.experiments:
+        experiments = tuple(e.strip() for e in args.experiments.split(',') if e.strip())
+    config = config.with_overrides(
+        algorithm__population=args.population, algorithm__generations=args.generations,
+        runs__runs=args.runs, runs__master_seed=args.seed, runs__experiments=experiments,
+        **_evaluation_overrides(args))
+    return execute(config, Path(args.out), resume=False, namespaces=_namespaces(args))
+
+
+def resume(args: argparse.Namespace) -> int:
+    """Continue the runs of an output directory with its saved spec."""
+    from flap_optimizer.core.experiment import read_spec
+
+    out = Path(args.out)
+    config = read_spec(out).with_overrides(**_evaluation_overrides(args))
+    return execute(config, out, resume=True, namespaces=_namespaces(args))
+
+
+def execute(config: ExperimentConfig, out: Path, *, resume: bool,
+            namespaces: list[str] | None = None) -> int:
+    """Run (or resume) with the configured backend; print a summary per run."""
+    from flap_optimizer.bag import write_generation_bag
+    from flap_optimizer.core.experiment import run_all
+
+    if config.evaluation.backend == 'local':
+        if namespaces:
+            raise ValueError('--instances-namespaces needs --backend ros')
+        from flap_optimizer.core.backend import LocalBackend
+
+        backend: Backend = LocalBackend(config.evaluation.threads or config.evaluation.instances,
+                                        config.aircraft)
+        try:
+            summaries = run_all(config, out, backend, resume=resume,
+                                bag_writer=write_generation_bag)
+        finally:
+            backend.close()
+    else:
+        from flap_optimizer.ros_backend import run_with_ros
+
+        summaries = run_with_ros(config, out, resume=resume, namespaces=namespaces)
+    for s in summaries:
+        t = s.timing.as_dict()
+        print(f'{s.directory}: {s.generations} generations, {s.evaluations} evaluations, '
+              f'front {s.front_size} points, HV {s.hypervolume:.5f}; evaluation '
+              f'{t["evaluation_s"]:.1f} s, algorithm {t["algorithm_s"]:.1f} s, '
+              f'records {t["io_s"]:.1f} s')
+    return 0

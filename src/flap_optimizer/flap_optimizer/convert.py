@@ -1,0 +1,75 @@
+"""Message <-> core conversions of the optimizer (the one module that knows both sides)."""
+
+from __future__ import annotations
+
+import array
+from typing import Any
+
+import numpy as np
+
+from flap_msgs.msg import EvaluationProtocol as ProtocolMsg
+from flap_msgs.msg import EvaluationResult as ResultMsg
+from flap_msgs.msg import Generation
+from flap_msgs.msg import WingKinematics as WingKinematicsMsg
+from flap_sim.core.kinematics import GENE_NAMES
+from flap_sim.core.protocol import (
+    STATUS_INVALID,
+    STATUS_NOT_LEVEL,
+    STATUS_OK,
+    EvaluationProtocol,
+    EvaluationResult,
+)
+
+#: WingKinematics message field of each gene (same order as GENE_NAMES).
+MSG_FIELDS: tuple[str, ...] = tuple(WingKinematicsMsg.get_fields_and_field_types())
+assert len(MSG_FIELDS) == len(GENE_NAMES)
+
+_STATUS_FROM_MSG = {ResultMsg.STATUS_OK: STATUS_OK, ResultMsg.STATUS_NOT_LEVEL: STATUS_NOT_LEVEL,
+                    ResultMsg.STATUS_INVALID: STATUS_INVALID}
+
+
+def genes_to_msgs(genes: np.ndarray) -> list[WingKinematicsMsg]:
+    """(N, 8) genes -> WingKinematics messages."""
+    out = []
+    for row in np.asarray(genes, dtype=np.float64).reshape(-1, 8):
+        msg = WingKinematicsMsg()
+        for name, value in zip(MSG_FIELDS, row, strict=False):
+            setattr(msg, name, float(value))
+        out.append(msg)
+    return out
+
+
+def protocol_to_msg(protocol: EvaluationProtocol) -> ProtocolMsg:
+    """The protocol message; the guards are not in the message, so they must be the defaults."""
+    default = EvaluationProtocol()
+    for name in ('max_pitch_rad', 'min_airspeed_mps', 'max_airspeed_mps'):
+        if getattr(protocol, name) != getattr(default, name):
+            raise ValueError(f'protocol.{name} cannot be sent to a sim instance (the '
+                             f'EvaluationProtocol message has no such field); use the default '
+                             f'{getattr(default, name)!r} or --backend local')
+    return ProtocolMsg(duration=float(protocol.duration_s), window=float(protocol.window_s),
+                       dt=float(protocol.dt_s), initial_speed=float(protocol.initial_speed_mps),
+                       altitude_band=float(protocol.altitude_band_m))
+
+
+def result_from_msg(msg: ResultMsg) -> EvaluationResult:
+    """EvaluationResult message -> core result (unknown status -> invalid)."""
+    status = _STATUS_FROM_MSG.get(msg.status, STATUS_INVALID)
+    reason = msg.reason if msg.status in _STATUS_FROM_MSG else f'unknown status {msg.status}'
+    return EvaluationResult(
+        speed_mps=float(msg.speed), power_w=float(msg.power), net_power_w=float(msg.net_power),
+        altitude_change_m=float(msg.altitude_change), altitude_band_m=float(msg.altitude_band),
+        window_s=float(msg.window), violation=float(msg.violation), status=status,
+        reason=reason, sim_time_s=float(msg.sim_time), wall_time_s=float(msg.wall_time))
+
+
+def generation_to_msg(record: dict[str, Any]) -> Generation:
+    """A run loop generation record -> Generation message."""
+    def f64(values: Any) -> array.array:
+        return array.array('d', np.ascontiguousarray(values, dtype=np.float64).reshape(-1))
+
+    return Generation(generation=int(record['generation']), experiment=str(record['experiment']),
+                      run=int(record['run']), evaluations=int(record['evaluations']),
+                      genes=f64(record['genes']), speed=f64(record['speed']),
+                      power=f64(record['power']), violation=f64(record['violation']),
+                      hypervolume=float(record['hypervolume']))

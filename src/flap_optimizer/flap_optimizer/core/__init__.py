@@ -1,0 +1,1 @@
+"""ROS-free core of the optimizer: problem, config, run loop, archive, hypervolume, backends."""

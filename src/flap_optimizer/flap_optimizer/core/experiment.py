@@ -1,0 +1,80 @@
+"""All runs of an experiment spec into one output directory; ``resume`` continues them."""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Callable
+from pathlib import Path
+
+from flap_optimizer.core.backend import Backend
+from flap_optimizer.core.checkpoint import CHECKPOINT_NAME
+from flap_optimizer.core.config import ExperimentConfig, config_from_mapping, same_results_config
+from flap_optimizer.core.runner import BagWriter, GenerationCallback, Run, RunSummary, run_dir
+
+LOG = logging.getLogger(__name__)
+SPEC_NAME = 'experiment.json'
+
+
+def write_spec(out_dir: Path, config: ExperimentConfig) -> None:
+    """Save the resolved spec (after command-line overrides) that ``resume`` reloads."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / SPEC_NAME
+    if path.exists():
+        saved = read_spec(out_dir)
+        if not same_results_config(saved, config):
+            raise ValueError(f'{out_dir} already holds an experiment with another config; '
+                             'choose a new --out or use flap resume')
+        return
+    tmp = path.with_name(SPEC_NAME + '.tmp')
+    tmp.write_text(json.dumps(config.to_dict(), indent=2) + '\n')
+    tmp.replace(path)
+
+
+def read_spec(out_dir: Path) -> ExperimentConfig:
+    """The spec saved in an output directory."""
+    path = Path(out_dir) / SPEC_NAME
+    if not path.is_file():
+        raise ValueError(f'{out_dir} holds no {SPEC_NAME}: not a flap optimize output directory')
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f'{path} is corrupt: {err}') from None
+    return config_from_mapping(data)
+
+
+def run_all(config: ExperimentConfig, out_dir: Path, backend: Backend, *, resume: bool = False,
+            on_generation: GenerationCallback | None = None,
+            should_stop: Callable[[], bool] | None = None,
+            bag_writer: BagWriter | None = None) -> list[RunSummary]:
+    """Run (or resume) every run of every experiment of ``config`` in turn."""
+    out_dir = Path(out_dir)
+    if not resume:
+        write_spec(out_dir, config)
+    else:
+        _check_resumable(config, out_dir)
+    summaries: list[RunSummary] = []
+    for experiment in config.runs.experiments:
+        for k in range(config.runs.runs):
+            if should_stop is not None and should_stop():
+                return summaries
+            exists = (run_dir(out_dir, experiment, k) / CHECKPOINT_NAME).exists()
+            run = Run(config, experiment, k, out_dir, backend, on_generation=on_generation,
+                      should_stop=should_stop, bag_writer=bag_writer)
+            summaries.append(run.execute(resume=resume and exists))
+    return summaries
+
+
+def _check_resumable(config: ExperimentConfig, out_dir: Path) -> None:
+    """Validate every existing checkpoint before touching any file (no half-resumed state)."""
+    from flap_optimizer.core.checkpoint import load_checkpoint
+
+    found = False
+    for experiment in config.runs.experiments:
+        for k in range(config.runs.runs):
+            d = run_dir(out_dir, experiment, k)
+            if d.exists() and any(d.iterdir()):
+                load_checkpoint(d / CHECKPOINT_NAME)  # raises a clear ValueError
+                found = True
+    if not found:
+        raise ValueError(f'{out_dir} holds no started run to resume')

@@ -1,0 +1,253 @@
+"""One NSGA-II run driven by ask/tell: evaluate, archive, checkpoint, report, resume.
+
+Output of a run (DIR/<experiment>/run<k>/): run.json, archive.csv, front.csv,
+hypervolume.csv, hypervolume.png, run.mcap/ (bag, written from generations.journal at the
+end), checkpoint.pkl (after every generation, atomic).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pymoo.algorithms.moo.nsga2 import NSGA2
+from pymoo.core.evaluator import Evaluator
+from pymoo.operators.crossover.sbx import SBX
+from pymoo.operators.mutation.pm import PM
+from pymoo.operators.sampling.rnd import FloatRandomSampling
+from pymoo.problems.static import StaticProblem
+
+from flap_optimizer.core.archive import ArchiveWriter, GenerationJournal, write_front
+from flap_optimizer.core.backend import Backend
+from flap_optimizer.core.checkpoint import CHECKPOINT_NAME, load_checkpoint, save_checkpoint
+from flap_optimizer.core.config import ExperimentConfig, config_from_mapping, same_results_config
+from flap_optimizer.core.hypervolume import normalized_hypervolume, plot_history, write_history
+from flap_optimizer.core.problem import GaitProblem, non_dominated_mask, objectives
+from flap_optimizer.core.progress import Progress, Timing
+from flap_optimizer.core.provenance import provenance
+from flap_optimizer.core.seeding import run_seed, seeded_population
+
+LOG = logging.getLogger(__name__)
+
+#: Called after every generation with its record (the node publishes it live).
+GenerationCallback = Callable[[dict[str, Any]], None]
+#: Writes the run's bag from its journal: (journal path, bag path, metadata) -> None.
+BagWriter = Callable[[Path, Path], None]
+
+
+def run_dir(out_dir: Path, experiment: str, run: int) -> Path:
+    """DIR/<experiment>/run<k>."""
+    return Path(out_dir) / experiment / f'run{run}'
+
+
+def build_algorithm(config: ExperimentConfig, seed: int) -> NSGA2:
+    """NSGA-II with the configured SBX / polynomial mutation and initial population."""
+    alg = config.algorithm
+    if alg.initial_population == 'seeded':
+        sampling: Any = seeded_population(alg.population, seed)
+    else:
+        sampling = FloatRandomSampling()
+    return NSGA2(pop_size=alg.population, sampling=sampling,
+                 crossover=SBX(prob=alg.crossover_prob, eta=alg.crossover_eta),
+                 mutation=PM(prob=1.0, prob_var=alg.mutation_prob_var, eta=alg.mutation_eta),
+                 eliminate_duplicates=True, seed=seed)
+
+
+@dataclass
+class RunSummary:
+    """What a finished run reports."""
+
+    directory: Path
+    generations: int
+    evaluations: int
+    hypervolume: float
+    front_size: int
+    timing: Timing
+
+
+class Run:
+    """One run of one experiment; ``execute()`` starts it or resumes it from its checkpoint."""
+
+    def __init__(self, config: ExperimentConfig, experiment: str, run: int, out_dir: Path,
+                 backend: Backend, *, on_generation: GenerationCallback | None = None,
+                 should_stop: Callable[[], bool] | None = None,
+                 bag_writer: BagWriter | None = None) -> None:
+        self.config = config
+        self.experiment = experiment
+        self.run = run
+        self.dir = run_dir(out_dir, experiment, run)
+        self.backend = backend
+        self.on_generation = on_generation
+        self.should_stop = should_stop or (lambda: False)
+        self.bag_writer = bag_writer
+        self.seed = run_seed(config.runs.master_seed, experiment, run)
+        self.problem = GaitProblem(experiment)
+
+    @property
+    def checkpoint_path(self) -> Path:
+        """This run's checkpoint file."""
+        return self.dir / CHECKPOINT_NAME
+
+    # ------------------------------------------------------------------ state
+    def _fresh_state(self) -> dict[str, Any]:
+        algorithm = build_algorithm(self.config, self.seed)
+        algorithm.setup(self.problem)
+        return {'experiment': self.experiment, 'run': self.run, 'seed': self.seed,
+                'master_seed': self.config.runs.master_seed, 'config': self.config.to_dict(),
+                'algorithm': algorithm, 'generation': 0, 'evaluations': 0,
+                'archive': (0, 0), 'journal': 0, 'hv_history': [], 'timing': Timing(),
+                'complete': False, 'started': time.time()}
+
+    def _resumed_state(self) -> dict[str, Any]:
+        state = load_checkpoint(self.checkpoint_path)
+        if (state['experiment'], state['run']) != (self.experiment, self.run):
+            raise ValueError(f'checkpoint {self.checkpoint_path} belongs to '
+                             f'{state["experiment"]} run {state["run"]}')
+        saved = config_from_mapping(state['config'])
+        if not same_results_config(saved, self.config):
+            raise ValueError(f'checkpoint {self.checkpoint_path} was written with another '
+                             'config; resume with the saved one (flap resume DIR)')
+        return state
+
+    # ------------------------------------------------------------------ main loop
+    def execute(self, resume: bool = False) -> RunSummary:
+        """Run to the configured number of generations (resuming if asked); return a summary."""
+        if resume:
+            state = self._resumed_state()
+        else:
+            if self.checkpoint_path.exists():
+                raise ValueError(f'{self.dir} already holds a run; use flap resume to continue')
+            self.dir.mkdir(parents=True, exist_ok=True)
+            state = self._fresh_state()
+        total = self.config.algorithm.generations
+        archive = ArchiveWriter(self.dir / 'archive.csv', state['archive'] if resume else None)
+        journal = GenerationJournal(self.dir / 'generations.journal',
+                                    state['journal'] if resume else None)
+        if not resume:
+            self._write_run_json(state, status='running')
+        label = f'{self.experiment} run{self.run}'
+        progress = Progress(label, total, state['generation'])
+        if state['generation'] > 0:
+            LOG.info('%s resumed after generation %d/%d', label, state['generation'], total)
+        try:
+            while state['generation'] < total and not state['complete']:
+                if self.should_stop():
+                    LOG.info('%s stopping after generation %d', label, state['generation'])
+                    break
+                self._generation(state, archive, journal, progress)
+            if state['generation'] >= total and not state['complete']:
+                state['complete'] = True
+                save_checkpoint(self.checkpoint_path, state)
+        finally:
+            archive.close()
+            journal.close()
+        if state['complete']:
+            self._finalize(state)
+        return self._summary(state)
+
+    def _generation(self, state: dict[str, Any], archive: ArchiveWriter,
+                    journal: GenerationJournal, progress: Progress) -> None:
+        algorithm = state['algorithm']
+        timing: Timing = state['timing']
+        generation = state['generation'] + 1
+        t0 = time.perf_counter()
+        pop = algorithm.ask()
+        x = np.asarray(pop.get('X'), dtype=np.float64)
+        t1 = time.perf_counter()
+        evaluated = self.backend.evaluate(x, self.config.protocol)
+        t2 = time.perf_counter()
+        results = [e.result for e in evaluated]
+        f, g = objectives(self.experiment, results)
+        Evaluator().eval(StaticProblem(self.problem, F=f, G=g), pop)
+        algorithm.tell(infills=pop)
+        front_x, front_speed, front_power = current_front(algorithm, self.experiment)
+        hv = normalized_hypervolume(self.experiment, front_speed, front_power,
+                                    self.config.hypervolume)
+        t3 = time.perf_counter()
+        state['generation'] = generation
+        state['evaluations'] += len(x)
+        state['hv_history'].append((generation, state['evaluations'], hv))
+        archive.append(x, evaluated, generation)
+        record = self._record(state, algorithm, hv)
+        journal.append(record)
+        state['archive'] = archive.flush()
+        state['journal'] = journal.flush()
+        timing.evaluation_s += t2 - t1
+        timing.algorithm_s += (t1 - t0) + (t3 - t2)
+        save_checkpoint(self.checkpoint_path, state)
+        write_history(self.dir / 'hypervolume.csv', state['hv_history'])
+        timing.io_s += time.perf_counter() - t3
+        progress.line(generation, state['evaluations'], len(x), t2 - t1, front_speed, hv)
+        if self.on_generation is not None:
+            self.on_generation(record)
+
+    def _record(self, state: dict[str, Any], algorithm: NSGA2, hv: float) -> dict[str, Any]:
+        pop = algorithm.pop
+        f = np.asarray(pop.get('F'), dtype=np.float64)
+        sign = -1.0 if self.experiment == 'max_speed' else 1.0
+        return {'generation': state['generation'], 'experiment': self.experiment,
+                'run': self.run, 'evaluations': state['evaluations'],
+                'genes': np.asarray(pop.get('X'), dtype=np.float64).copy(),
+                'speed': sign * f[:, 0], 'power': f[:, 1].copy(),
+                'violation': np.asarray(pop.get('CV'), dtype=np.float64).reshape(-1),
+                'hypervolume': hv, 'stamp_ns': time.time_ns()}
+
+    # ------------------------------------------------------------------ outputs
+    def _finalize(self, state: dict[str, Any]) -> None:
+        front_x, front_speed, front_power = current_front(state['algorithm'], self.experiment)
+        write_front(self.dir / 'front.csv', front_x, front_speed, front_power)
+        write_history(self.dir / 'hypervolume.csv', state['hv_history'])
+        plot_history(self.dir / 'hypervolume.png', state['hv_history'],
+                     f'{self.experiment} run {self.run}')
+        if self.bag_writer is not None:
+            self.bag_writer(self.dir / 'generations.journal', self.dir / 'run.mcap')
+        self._write_run_json(state, status='complete')
+
+    def _write_run_json(self, state: dict[str, Any], status: str) -> None:
+        hv = state['hv_history'][-1][2] if state['hv_history'] else 0.0
+        info = {'experiment': self.experiment, 'run': self.run, 'seed': self.seed,
+                'master_seed': self.config.runs.master_seed, 'status': status,
+                'generations': state['generation'], 'evaluations': state['evaluations'],
+                'final_hypervolume': hv,
+                'hypervolume_reference': {
+                    'objectives': ['-speed_mps' if self.experiment == 'max_speed'
+                                   else 'speed_mps', 'power_w'],
+                    **self.config.hypervolume.__dict__},
+                'backend': self.backend.name, 'config': self.config.to_dict(),
+                'timing': state['timing'].as_dict(), **provenance()}
+        tmp = self.dir / 'run.json.tmp'
+        tmp.write_text(json.dumps(info, indent=2, default=str) + '\n')
+        tmp.replace(self.dir / 'run.json')
+
+    def _summary(self, state: dict[str, Any]) -> RunSummary:
+        _, speed, _ = current_front(state['algorithm'], self.experiment)
+        hv = state['hv_history'][-1][2] if state['hv_history'] else 0.0
+        return RunSummary(self.dir, state['generation'], state['evaluations'], hv, speed.size,
+                          state['timing'])
+
+
+def current_front(algorithm: NSGA2, experiment: str) -> tuple[np.ndarray, np.ndarray,
+                                                               np.ndarray]:
+    """Feasible non-dominated, de-duplicated individuals of the population: (X, speed, power)."""
+    pop = algorithm.pop
+    if pop is None or len(pop) == 0:
+        return np.empty((0, 8)), np.empty(0), np.empty(0)
+    x = np.asarray(pop.get('X'), dtype=np.float64)
+    f = np.asarray(pop.get('F'), dtype=np.float64)
+    cv = np.asarray(pop.get('CV'), dtype=np.float64).reshape(-1)
+    feasible = cv <= 0.0
+    x, f = x[feasible], f[feasible]
+    if len(x):
+        _, unique = np.unique(x, axis=0, return_index=True)
+        unique.sort()
+        x, f = x[unique], f[unique]
+        keep = non_dominated_mask(f)
+        x, f = x[keep], f[keep]
+    sign = -1.0 if experiment == 'max_speed' else 1.0
+    return x, sign * f[:, 0], f[:, 1]

@@ -1,0 +1,90 @@
+"""The ``optimizer`` node: NSGA-II runs over headless sim instances, generations published live.
+
+Parameters: ``config_file`` (experiment spec YAML; required unless ``resume``), ``out_dir``
+(required), ``resume`` (continue ``out_dir`` with its saved spec), ``instances`` (sim instances
+to start, 0 = one per core), ``instances_namespaces`` (use running instances instead, e.g.
+``['/sim0', '/sim1']``), and overrides ``population``, ``generations``, ``runs``,
+``master_seed`` (0 = keep the spec's). Publishes flap_msgs/Generation on
+/optimizer/generation. Exits when every run is done (or on SIGINT, after the last
+checkpointed generation; resume continues from there).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from flap_optimizer.core.config import ExperimentConfig, load_config
+from flap_optimizer.core.experiment import read_spec
+from flap_optimizer.ros_backend import prepare_ros_environment, run_session
+
+
+class OptimizerNode(Node):
+    """Declares and validates the parameters; the run loop is ``ros_backend.run_session``."""
+
+    def __init__(self) -> None:
+        super().__init__('optimizer')
+        self.declare_parameter('config_file', '')
+        self.declare_parameter('out_dir', '')
+        self.declare_parameter('resume', False)
+        self.declare_parameter('instances', 0)
+        self.declare_parameter('instances_namespaces', [''])
+        for name in ('population', 'generations', 'runs', 'master_seed'):
+            self.declare_parameter(name, 0)
+        out = str(self.get_parameter('out_dir').value)
+        if not out:
+            raise ValueError('parameter out_dir is required')
+        self.out_dir = Path(out)
+        self.resume = bool(self.get_parameter('resume').value)
+        names = [n for n in self.get_parameter('instances_namespaces').value if n]
+        self.namespaces = names or None
+        self.config = self._config()
+
+    def _config(self) -> ExperimentConfig:
+        overrides = {'evaluation__backend': 'ros',
+                     'evaluation__instances': int(self.get_parameter('instances').value)}
+        if self.resume:
+            return read_spec(self.out_dir).with_overrides(**overrides)
+        path = str(self.get_parameter('config_file').value)
+        if not path:
+            raise ValueError('parameter config_file is required (or resume:=true)')
+        for name, key in (('population', 'algorithm__population'),
+                          ('generations', 'algorithm__generations'), ('runs', 'runs__runs'),
+                          ('master_seed', 'runs__master_seed')):
+            value = int(self.get_parameter(name).value)
+            overrides[key] = value if value > 0 else None  # type: ignore[assignment]
+        return load_config(path).with_overrides(**overrides)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the optimizer node until its runs are done."""
+    prepare_ros_environment()
+    rclpy.init(args=args)
+    node: OptimizerNode | None = None
+    code = 0
+    try:
+        node = OptimizerNode()
+        summaries = run_session(node, node.config, node.out_dir, resume=node.resume,
+                                namespaces=node.namespaces)
+        for s in summaries:
+            node.get_logger().info(f'{s.directory}: {s.generations} generations, '
+                                   f'HV {s.hypervolume:.5f}')
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as err:
+        rclpy.logging.get_logger('optimizer').fatal(str(err))
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

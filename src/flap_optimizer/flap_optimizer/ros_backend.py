@@ -1,0 +1,312 @@
+"""The ``ros`` backend: EvaluateKinematics goals load-balanced over N headless sim instances.
+
+A generation is split into chunks; each idle instance gets the next chunk. A chunk whose
+instance dies (its process exits, its action server disappears), rejects the goal, aborts, or
+exceeds the per-goal timeout is put back at the head of the queue for another instance; the
+failed instance is retired for the rest of the session. Results are stored by index, so each
+individual is evaluated into the archive exactly once, with the instance that produced it.
+Instances are started by the optimizer (``flap_sim.orchestrator.NodeProcess``, namespaces
+``/flap_<pid>/sim<i>``) or are already running (``namespaces``).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+from action_msgs.msg import GoalStatus
+from rclpy.action import ActionClient
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from flap_msgs.action import EvaluateKinematics
+from flap_msgs.msg import Generation
+from flap_optimizer.convert import (
+    generation_to_msg,
+    genes_to_msgs,
+    protocol_to_msg,
+    result_from_msg,
+)
+from flap_optimizer.core.backend import Evaluated, cpu_count
+from flap_optimizer.core.config import ExperimentConfig
+from flap_optimizer.core.runner import RunSummary
+from flap_sim.core.protocol import EvaluationProtocol, EvaluationResult
+from flap_sim.orchestrator import NodeProcess, ros_environment
+
+LOG = logging.getLogger(__name__)
+#: How long an in-flight instance's action server may be missing before its goal fails.
+SERVER_GONE_S = 3.0
+
+
+@dataclass
+class Instance:
+    """One sim instance as seen by the dispatcher."""
+
+    namespace: str
+    client: ActionClient
+    process: NodeProcess | None = None
+    alive: bool = True
+    evaluated: int = 0
+    # in-flight goal: (chunk index, send future, result future, goal handle, start time)
+    chunk: int | None = None
+    send_future: Any = None
+    result_future: Any = None
+    handle: Any = None
+    started: float = 0.0
+    gone_since: float | None = None
+    failures: list[str] = field(default_factory=list)
+
+    @property
+    def label(self) -> str:
+        """The instance column of the archive: the namespace without the leading slash."""
+        return self.namespace.strip('/')
+
+
+class RosBackend:
+    """Evaluates batches over sim instances through a node spun by a background executor."""
+
+    name = 'ros'
+
+    def __init__(self, node: Node, executor: Any, namespaces: list[str] | None = None,
+                 instances: int = 0,
+                 chunk_size: int = 0, goal_timeout_s: float = 600.0, retries: int = 3,
+                 log_dir: Path | None = None, start_timeout_s: float = 120.0) -> None:
+        self.node = node
+        self.executor = executor
+        self.chunk_size = chunk_size
+        self.goal_timeout_s = goal_timeout_s
+        self.retries = retries
+        self.instances: list[Instance] = []
+        managed = namespaces is None
+        if namespaces is None:
+            n = instances or cpu_count()
+            namespaces = [f'/flap_{os.getpid()}/sim{i}' for i in range(n)]
+        for ns in namespaces:
+            client = ActionClient(node, EvaluateKinematics, f'{ns.rstrip("/")}/evaluate')
+            proc = None
+            if managed:
+                stem = ns.strip('/').replace('/', '_')
+                log_path = (log_dir / f'{stem}.log') if log_dir else None
+                proc = NodeProcess('sim', ['--ros-args', '-r', f'__ns:={ns}',
+                                           '-p', 'publish_state:=false',
+                                           '-p', 'evaluation_threads:=1'],
+                                   env=ros_environment(domain_id()), log_path=log_path).start()
+            self.instances.append(Instance(ns, client, proc))
+        self._wait_ready(start_timeout_s)
+
+    def _wait_ready(self, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        for inst in self.instances:
+            while not inst.client.server_is_ready():
+                if inst.process is not None and not inst.process.running():
+                    raise RuntimeError(f'sim instance {inst.namespace} exited at start-up:\n'
+                                       f'{inst.process.log_text()[-2000:]}')
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f'sim instance {inst.namespace} has no evaluate action '
+                                       f'server after {timeout_s:.0f} s')
+                inst.client.wait_for_server(timeout_sec=0.2)
+        LOG.info('%d sim instances ready: %s', len(self.instances),
+                 ', '.join(i.namespace for i in self.instances))
+
+    def alive(self) -> list[Instance]:
+        """Instances still in service."""
+        return [i for i in self.instances if i.alive]
+
+    # ------------------------------------------------------------------ dispatch
+    def evaluate(self, genes: np.ndarray, protocol: EvaluationProtocol) -> list[Evaluated]:
+        """Evaluate ``genes`` (N, 8): chunks to idle instances, failed chunks re-dispatched."""
+        genes = np.asarray(genes, dtype=np.float64).reshape(-1, 8)
+        n = genes.shape[0]
+        proto_msg = protocol_to_msg(protocol)
+        size = self.chunk_size or max(1, -(-n // (4 * max(1, len(self.alive())))))
+        chunks = [(s, min(n, s + size)) for s in range(0, n, size)]
+        queue: deque[int] = deque(range(len(chunks)))
+        attempts = [0] * len(chunks)
+        results: list[Evaluated | None] = [None] * n
+        while queue or any(i.chunk is not None for i in self.instances):
+            for inst in self.alive():
+                if inst.chunk is None and queue:
+                    k = queue.popleft()
+                    s, e = chunks[k]
+                    goal = EvaluateKinematics.Goal(individuals=genes_to_msgs(genes[s:e]),
+                                                   protocol=proto_msg)
+                    inst.chunk, inst.started, inst.gone_since = k, time.monotonic(), None
+                    inst.handle = inst.result_future = None
+                    # sent from the executor thread: rclpy's send_goal_async races with a
+                    # goal response handled concurrently in another thread
+                    inst.send_future = self.executor.create_task(
+                        _send_goal, inst.client, goal)
+            for inst in self.instances:
+                if inst.chunk is None:
+                    continue
+                k = inst.chunk
+                failure = self._poll(inst, chunks[k], results)
+                if failure is None:
+                    continue
+                if failure == '':
+                    inst.evaluated += chunks[k][1] - chunks[k][0]
+                    inst.chunk = None
+                    continue
+                self._retire(inst, failure)
+                attempts[k] += 1
+                if attempts[k] > self.retries:
+                    raise RuntimeError(f'chunk {chunks[k]} failed {attempts[k]} times; last: '
+                                       f'{failure}')
+                queue.appendleft(k)
+            if (queue or any(i.chunk is not None for i in self.instances)) and not self.alive():
+                raise RuntimeError('every sim instance failed: ' + '; '.join(
+                    f'{i.namespace}: {i.failures[-1] if i.failures else "?"}'
+                    for i in self.instances))
+            time.sleep(0.002)
+        assert all(r is not None for r in results)
+        return [r for r in results if r is not None]
+
+    def _poll(self, inst: Instance, chunk: tuple[int, int],
+              results: list[Evaluated | None]) -> str | None:
+        """None: still running; '': done (results stored); otherwise the failure reason."""
+        now = time.monotonic()
+        if inst.process is not None and not inst.process.running():
+            return f'process exited with code {inst.process.process.returncode}'  # type: ignore
+        if now - inst.started > self.goal_timeout_s:
+            return f'goal timed out after {self.goal_timeout_s:.0f} s'
+        if not inst.client.server_is_ready():
+            inst.gone_since = inst.gone_since or now
+            if now - inst.gone_since > SERVER_GONE_S:
+                return 'action server disappeared'
+        else:
+            inst.gone_since = None
+        if inst.result_future is None:
+            if not inst.send_future.done():
+                return None
+            inner = inst.send_future.result()
+            if not inner.done():
+                return None
+            handle = inner.result()
+            if handle is None or not handle.accepted:
+                return 'goal rejected'
+            inst.handle = handle
+            inst.result_future = handle.get_result_async()
+            return None
+        if not inst.result_future.done():
+            return None
+        response = inst.result_future.result()
+        s, e = chunk
+        if response is None or response.status != GoalStatus.STATUS_SUCCEEDED:
+            status = None if response is None else response.status
+            return f'goal ended with status {status}'
+        msgs = list(response.result.results)
+        if len(msgs) != e - s:
+            return f'{len(msgs)} results for {e - s} individuals'
+        for j, msg in enumerate(msgs):
+            result: EvaluationResult = result_from_msg(msg)
+            results[s + j] = Evaluated(result, inst.label)
+        return ''
+
+    def _retire(self, inst: Instance, reason: str) -> None:
+        LOG.warning('sim instance %s failed (%s); its chunk goes to another instance',
+                    inst.namespace, reason)
+        inst.failures.append(reason)
+        inst.alive = False
+        if inst.handle is not None:
+            try:
+                inst.handle.cancel_goal_async()
+            except Exception:  # noqa: BLE001 - best effort on a dead server
+                pass
+        inst.chunk = None
+        if inst.process is not None:
+            inst.process.stop(timeout_s=2.0)
+
+    def close(self) -> None:
+        """Stop the instances this backend started."""
+        for inst in self.instances:
+            if inst.process is not None:
+                inst.process.stop()
+            self.node.destroy_client(inst.client)
+
+
+def domain_id() -> int:
+    """This process's ROS domain (the instances it starts join it)."""
+    return int(os.environ.get('ROS_DOMAIN_ID') or 0)
+
+
+def prepare_ros_environment() -> None:
+    """Before ``rclpy.init``: loopback discovery and the fast-discovery profile by default,
+    so that this process and the sim instances it starts (same settings) find each other."""
+    env = ros_environment(domain_id())
+    for key in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTRTPS_DEFAULT_PROFILES_FILE'):
+        if key in env:
+            os.environ.setdefault(key, env[key])
+
+
+def _send_goal(client: ActionClient, goal: Any) -> Any:
+    return client.send_goal_async(goal)
+
+
+class Session:
+    """rclpy context, a node spun in a background thread, its Generation publisher."""
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        self.publisher = node.create_publisher(Generation, '/optimizer/generation', 10)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(node)
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except Exception:  # noqa: BLE001 - shutdown races end the spin thread
+            pass
+
+    def publish(self, record: dict[str, Any]) -> None:
+        """Publish one generation live."""
+        self.publisher.publish(generation_to_msg(record))
+
+    def close(self) -> None:
+        """Stop spinning."""
+        self.executor.shutdown(timeout_sec=2.0)
+
+
+def run_session(node: Node, config: ExperimentConfig, out: Path, *, resume: bool,
+                namespaces: list[str] | None = None) -> list[RunSummary]:
+    """Run (or resume) every run of ``config`` with the ros backend on ``node``."""
+    from flap_optimizer.bag import write_generation_bag
+    from flap_optimizer.core.experiment import run_all
+
+    session = Session(node)
+    backend: RosBackend | None = None
+    try:
+        ev = config.evaluation
+        backend = RosBackend(node, session.executor, namespaces, ev.instances, ev.chunk_size,
+                             ev.goal_timeout_s, ev.retries, log_dir=Path(out) / '.logs')
+        return run_all(config, out, backend, resume=resume, on_generation=session.publish,
+                       should_stop=lambda: not rclpy.ok(), bag_writer=write_generation_bag)
+    finally:
+        if backend is not None:
+            backend.close()
+        session.close()
+
+
+def run_with_ros(config: ExperimentConfig, out: Path, *, resume: bool,
+                 namespaces: list[str] | None = None) -> list[RunSummary]:
+    """``flap optimize --backend ros``: the optimizer node in this process."""
+    owns = not rclpy.ok()
+    if owns:
+        prepare_ros_environment()
+        rclpy.init()
+    node = rclpy.create_node('optimizer')
+    try:
+        return run_session(node, config, out, resume=resume, namespaces=namespaces)
+    finally:
+        node.destroy_node()
+        if owns:
+            rclpy.try_shutdown()

@@ -1,0 +1,137 @@
+"""The ros backend: same seed -> same results as local; a killed instance loses nothing."""
+
+import importlib.util
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+
+from flap_optimizer.core.archive import read_csv_columns
+from flap_optimizer.core.backend import LocalBackend
+from flap_optimizer.core.config import config_from_mapping
+from flap_optimizer.core.experiment import run_all
+
+SPEC = {'algorithm': {'population': 12, 'generations': 3, 'initial_population': 'seeded'},
+        'protocol': {'duration_s': 3.0, 'window_s': 1.0},
+        'runs': {'experiments': ['max_speed'], 'runs': 1, 'master_seed': 5},
+        'evaluation': {'backend': 'ros', 'chunk_size': 2, 'goal_timeout_s': 60.0}}
+
+#: A stand-in EvaluateKinematics server (evaluate_batch behind the action), for testing the
+#: backend independently of the sim node. ``delay`` slows each goal (to kill it mid-run).
+FAKE_SERVER = """
+import sys, time
+import numpy as np
+import rclpy
+from rclpy.action import ActionServer
+from flap_msgs.action import EvaluateKinematics
+from flap_msgs.msg import EvaluationResult
+from flap_sim.core.batch import evaluate_batch
+from flap_sim.core.protocol import EvaluationProtocol
+from flap_optimizer.convert import MSG_FIELDS
+STATUS = {'ok': 0, 'not_level': 1, 'invalid': 2}
+def execute(handle):
+    g = handle.request
+    genes = np.array([[getattr(k, f) for f in MSG_FIELDS] for k in g.individuals])
+    p = g.protocol
+    proto = EvaluationProtocol(p.duration, p.window, p.dt, p.initial_speed, p.altitude_band)
+    time.sleep(float(sys.argv[2]))
+    res = evaluate_batch(genes, proto, threads=1)
+    handle.succeed()
+    return EvaluateKinematics.Result(results=[EvaluationResult(
+        speed=r.speed_mps, power=r.power_w, net_power=r.net_power_w,
+        altitude_change=r.altitude_change_m, altitude_band=r.altitude_band_m, window=r.window_s,
+        violation=float(r.violation), status=STATUS[r.status], reason=r.reason,
+        sim_time=r.sim_time_s, wall_time=r.wall_time_s) for r in res])
+rclpy.init()
+node = rclpy.create_node('fake_sim', namespace=sys.argv[1])
+server = ActionServer(node, EvaluateKinematics, 'evaluate', execute)
+try:
+    rclpy.spin(node)
+except BaseException:
+    pass
+"""
+
+
+def _start_fakes(tmp_path, names, delay):
+    script = tmp_path / 'fake_sim.py'
+    script.write_text(FAKE_SERVER)
+    return [subprocess.Popen([sys.executable, str(script), ns, str(delay)],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            for ns in names]
+
+
+def _stop(procs):
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    for p in procs:
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def _local_reference(tmp_path):
+    cfg = config_from_mapping(dict(SPEC, evaluation={'backend': 'local'}))
+    run_all(cfg, tmp_path / 'local', LocalBackend(1))
+    return tmp_path / 'local' / 'max_speed' / 'run0'
+
+
+def _strip_instance(path):
+    cols = read_csv_columns(path)
+    cols.pop('instance')
+    return cols
+
+
+@pytest.mark.ros
+def test_ros_backend_equals_local_and_survives_a_killed_instance(tmp_path):
+    from flap_optimizer.ros_backend import run_with_ros
+
+    ns = [f'/t{os.getpid()}/a', f'/t{os.getpid()}/b']
+    procs = _start_fakes(tmp_path, ns, delay=0.15)
+    try:
+        import threading
+
+        def killer():  # kill the first instance once the run is under way
+            archive = tmp_path / 'ros' / 'max_speed' / 'run0' / 'archive.csv'
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline:
+                if archive.exists() and len(archive.read_text().splitlines()) > 13:
+                    procs[0].kill()
+                    return
+                time.sleep(0.01)
+
+        t = threading.Thread(target=killer, daemon=True)
+        t.start()
+        run_with_ros(config_from_mapping(SPEC), tmp_path / 'ros', resume=False, namespaces=ns)
+        t.join()
+    finally:
+        _stop(procs)
+    assert procs[0].returncode is not None
+    ref = _local_reference(tmp_path)
+    run = tmp_path / 'ros' / 'max_speed' / 'run0'
+    assert (run / 'front.csv').read_text() == (ref / 'front.csv').read_text()
+    assert _strip_instance(run / 'archive.csv') == _strip_instance(ref / 'archive.csv')
+    instances = read_csv_columns(run / 'archive.csv')['instance']
+    assert len(instances) == 36  # each individual exactly once
+    assert set(instances) == {n.strip('/') for n in ns}
+    late = instances[24:]  # generation 3: only the surviving instance
+    assert set(late) == {ns[1].strip('/')}
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.skipif(importlib.util.find_spec('flap_sim.sim_node') is None,
+                    reason='flap_sim.sim_node (the sim executable) is not written yet')
+def test_managed_sim_instances_equal_local(tmp_path):
+    from flap_optimizer.ros_backend import run_with_ros
+
+    cfg = config_from_mapping(dict(SPEC, evaluation={'backend': 'ros', 'instances': 2}))
+    run_with_ros(cfg, tmp_path / 'ros', resume=False)
+    ref = _local_reference(tmp_path)
+    run = tmp_path / 'ros' / 'max_speed' / 'run0'
+    assert (run / 'front.csv').read_text() == (ref / 'front.csv').read_text()
+    assert _strip_instance(run / 'archive.csv') == _strip_instance(ref / 'archive.csv')
