@@ -1,0 +1,23 @@
+# Parameters of the controller node (flap_controller/core/config.py ControllerConfig holds the
+# same defaults and the allowed ranges). SI units; degrees only in *_deg names.
+controller:
+  ros__parameters:
+    model_path: ''              # model.yaml from `flap analyze` (required)
+    initial_speed_mps: 11.0     # gait flown before any /desired_speed (clamped to the domain)
+    zero_threshold_deg: 2.0     # |dihedral| band in which a switch may start [0, 10]
+    min_hold_s: 0.05            # shortest wing hold during a switch (0, 1]
+    sample_dt_s: 0.005          # spacing of streamed trajectory points [0.001, 0.05]
+    horizon_s: 0.5              # each trajectory reaches this far past the latest sim time
+    publish_period_s: 0.05      # wall-clock re-send period [0.005, 1]
+    refill_lead_s: 0.25         # re-send when sim time is this close to the end of coverage
+    command_lead_s: 0.05        # earliest effect of a command after the latest sim time
+    clock_wait_s: 0.5           # use_sim_time: wall wait for the first /clock before streaming
+    six_joints: false           # command left_*/right_* joints instead of the 3 symmetric ones
+    closed_loop: false          # PI correction of the model input speed
+    kp: 0.3                     # PI proportional gain [0, 10]
+    ki: 0.1                     # PI integral gain, 1/s [0, 10]
+    max_correction_mps: 5.0     # |correction| bound (anti-windup clamps the integral too)
+    closed_loop_wingbeats: 6    # wingbeats per measurement and between corrections [1, 100]
+    closed_loop_deadband_mps: 0.05  # smaller model-speed changes do not trigger a switch
+    speed_source: flight_state  # flight_state (FlightState vx) | odom (twist.linear.x)
+    warn_throttle_s: 2.0        # repeated bad-input warnings at most this often

@@ -1,0 +1,1 @@
+"""flap_controller: speed -> wing kinematics controller, flight recorder and flight experiments."""

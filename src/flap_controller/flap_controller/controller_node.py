@@ -1,0 +1,240 @@
+"""The ``controller`` node: desired speed -> gait model -> zero-dihedral switching -> joint stream.
+
+Interfaces (names relative to the node namespace unless absolute):
+
+* sub ``/desired_speed`` (std_msgs/Float64, m/s): outside the model's domain -> clamped with a
+  warning stating the domain; NaN, inf, negative -> rejected with a throttled warning (the
+  current kinematics is kept).
+* sub ``/clock`` (rosgraph_msgs/Clock): latest simulation time (also run with use_sim_time).
+* sub ``flight_state`` (flap_msgs/FlightState) or ``odom`` (nav_msgs/Odometry): measured speed
+  for ``closed_loop``.
+* pub ``joint_command`` (trajectory_msgs/JointTrajectory): dense samples over ``horizon_s``
+  from the latest simulation time, re-sent every ``publish_period_s`` (wall clock, so a lockstep
+  simulator waiting for coverage is always fed) and whenever coverage runs low.
+* pub ``active_kinematics`` (flap_msgs/WingKinematics, TRANSIENT_LOCAL): the gait being flown,
+  published when a switch completes (provenance for bags).
+* pub ``model_speed`` (std_msgs/Float64, TRANSIENT_LOCAL): the speed fed to the gait model.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import rclpy
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Float64
+from trajectory_msgs.msg import JointTrajectory
+
+from flap_controller.convert import chunk_to_trajectory, genes_to_msg, time_to_seconds
+from flap_controller.core.closed_loop import SpeedPI, WingbeatAverager
+from flap_controller.core.config import ControllerConfig, from_mapping
+from flap_controller.core.streaming import StreamPolicy, plan_chunk
+from flap_controller.core.switching import KinematicsSwitcher, SwitchState
+from flap_msgs.msg import FlightState, WingKinematics
+from flap_sim.core.gait_model import load_gait_model
+from flap_sim.ros_util import run_node
+
+LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                     reliability=ReliabilityPolicy.RELIABLE)
+
+
+class ControllerNode(Node):
+    """Thin ROS shell around ``KinematicsSwitcher``, ``plan_chunk`` and ``SpeedPI``."""
+
+    def __init__(self) -> None:
+        super().__init__('controller')
+        defaults = ControllerConfig()
+        values = {}
+        for name in ControllerConfig.__dataclass_fields__:
+            values[name] = self.declare_parameter(name, getattr(defaults, name)).value
+        self.config: ControllerConfig = from_mapping(ControllerConfig, values)
+        cfg = self.config
+        if not cfg.model_path:
+            raise ValueError('model_path must name a model.yaml (flap analyze output)')
+        self.model = load_gait_model(cfg.model_path)
+        lo, hi = self.model.speed_domain_mps
+        v0, _ = self.model.clamp_speed(cfg.initial_speed_mps)
+        self._desired: float | None = None
+        self._model_speed = v0
+        self._t_sim: float | None = None
+        self.switcher = KinematicsSwitcher(self.model.kinematics(v0), cfg.zero_threshold_rad,
+                                           cfg.min_hold_s)
+        self.policy = StreamPolicy(cfg.refill_lead_s)
+        self.pi = SpeedPI(cfg.kp, cfg.ki, cfg.max_correction_mps, (lo, hi))
+        self.averager = WingbeatAverager()
+        self._last_cl_update: float | None = None
+        self._last_warn: dict[str, float] = {}
+        self.rejected = 0
+
+        self.traj_pub = self.create_publisher(JointTrajectory, 'joint_command', 10)
+        self.active_pub = self.create_publisher(WingKinematics, 'active_kinematics', LATCHED)
+        self.speed_pub = self.create_publisher(Float64, 'model_speed', LATCHED)
+        self.create_subscription(Float64, '/desired_speed', self._on_desired, 10)
+        self.create_subscription(ClockMsg, '/clock', self._on_clock, 10)
+        if cfg.closed_loop:
+            if cfg.speed_source == 'odom':
+                self.create_subscription(Odometry, 'odom', self._on_odom, 50)
+            else:
+                self.create_subscription(FlightState, 'flight_state', self._on_flight_state, 50)
+        self._dirty = False
+        self._started_wall = time.monotonic()
+        self._use_sim_time = bool(self.get_parameter('use_sim_time').value)
+        self._last_publish_wall = -math.inf
+        self._last_publish_t = -math.inf
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(min(cfg.publish_period_s, 0.01), self._on_timer, clock=steady)
+        self.active_pub.publish(genes_to_msg(self.switcher.target_genes))
+        self.speed_pub.publish(Float64(data=float(v0)))
+        self.get_logger().info(
+            f'controller: model {cfg.model_path}, domain [{lo:g}, {hi:g}] m/s, initial '
+            f'{v0:g} m/s, closed_loop={cfg.closed_loop}, horizon {cfg.horizon_s:g} s, '
+            f'dt {cfg.sample_dt_s:g} s')
+        self._publish_chunk()
+
+    # ------------------------------------------------------------------- time
+    def sim_time(self) -> float:
+        """Latest simulation time seen (node clock before the first /clock message)."""
+        if self._t_sim is not None:
+            return self._t_sim
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_clock(self, msg: ClockMsg) -> None:
+        t = time_to_seconds(msg.clock)
+        if self._t_sim is not None and t < self._t_sim - 1e-6:
+            self._restart(t)
+        self._t_sim = t
+        if self.policy.needs_refill(self._t_sim):
+            self._publish_chunk()
+
+    def _restart(self, t: float) -> None:
+        """Simulation time went back (reset): fly the target gait on a fresh timeline."""
+        cfg = self.config
+        self.get_logger().info(f'simulation time went back to {t:.3f} s (reset): restarting')
+        self.switcher = KinematicsSwitcher(self.switcher.target_genes, cfg.zero_threshold_rad,
+                                           cfg.min_hold_s)
+        self.policy = StreamPolicy(cfg.refill_lead_s)
+        self.averager.clear()
+        self.pi.reset()
+        self._last_cl_update = None
+        self._last_publish_t = -math.inf
+
+    def _on_timer(self) -> None:
+        t = self.sim_time()
+        for old, new in self.switcher.advance(t):
+            self.get_logger().info(f'switch state {old.value} -> {new.value} at t={t:.3f} s')
+        report = self.switcher.pending_report(t)
+        if report is not None:
+            self.active_pub.publish(genes_to_msg(report))
+        if self.config.closed_loop:
+            self._closed_loop_step(t)
+        # re-send every period while simulation time moves (a paused or waiting simulator
+        # gets a keep-alive each second instead of a flood of identical chunks)
+        since = time.monotonic() - self._last_publish_wall
+        due = since >= self.config.publish_period_s and t != self._last_publish_t
+        if self._dirty or due or since >= 1.0 or self.policy.needs_refill(t):
+            self._publish_chunk()
+
+    def _publish_chunk(self) -> None:
+        if self._t_sim is None and self._use_sim_time and (
+                time.monotonic() - self._started_wall < self.config.clock_wait_s):
+            return  # a running simulator publishes /clock soon; a lockstep one waits at t = 0
+        self._dirty = False
+        self._last_publish_wall = time.monotonic()
+        self._last_publish_t = self.sim_time()
+        try:
+            chunk = plan_chunk(self.switcher, self.sim_time(), self.config.sample_dt_s,
+                               self.config.horizon_s, self.config.six_joints)
+        except ValueError as err:  # never publish a non-finite command
+            self._warn('nonfinite', f'trajectory not published: {err}')
+            return
+        self.traj_pub.publish(chunk_to_trajectory(chunk, self.config.joint_names))
+        self.policy.sent(chunk)
+
+    # -------------------------------------------------------------- commands
+    def _warn(self, key: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last_warn.get(key, -math.inf) >= self.config.warn_throttle_s:
+            self._last_warn[key] = now
+            self.get_logger().warning(text)
+
+    def _on_desired(self, msg: Float64) -> None:
+        v = float(msg.data)
+        if not math.isfinite(v) or v < 0.0:
+            self.rejected += 1
+            self._warn('rejected', f'desired_speed {v!r} rejected (must be finite and >= 0 '
+                       f'm/s); keeping {self._model_speed:g} m/s ({self.rejected} rejected)')
+            return
+        clamped, was_clamped = self.model.clamp_speed(v)
+        if was_clamped:
+            lo, hi = self.model.speed_domain_mps
+            self._warn('clamped', f'desired_speed {v:g} m/s outside the model domain '
+                       f'[{lo:g}, {hi:g}] m/s: clamped to {clamped:g} m/s')
+        if self._desired != clamped:
+            self.pi.reset()
+            self.averager.clear()
+        self._desired = clamped
+        self._command(clamped)
+
+    def _command(self, speed_mps: float) -> None:
+        # never change what was already sent: a lockstep/fast simulator may be anywhere up to
+        # the end of the last trajectory, so a change takes effect at the end of coverage
+        t_cmd = max(self.sim_time() + self.config.command_lead_s, self.policy.covered_until_s)
+        result = self.switcher.command(self.model.kinematics(speed_mps), t_cmd)
+        if result != 'unchanged':
+            times = self.switcher.switch_times()
+            when = f' (hold {times[0]:.3f} -> {times[1]:.3f} s)' if times else ''
+            self.get_logger().info(f'speed {speed_mps:g} m/s: {result}{when}')
+        self._model_speed = speed_mps
+        self.speed_pub.publish(Float64(data=float(speed_mps)))
+        if time.monotonic() - self._last_publish_wall >= 0.005:
+            self._publish_chunk()
+        else:  # a burst of commands: the 10 ms timer sends the latest plan
+            self._dirty = True
+
+    # ----------------------------------------------------------- closed loop
+    def _on_flight_state(self, msg: FlightState) -> None:
+        if int(msg.status) == FlightState.STATUS_OK:
+            self.averager.add(time_to_seconds(msg.header.stamp), float(msg.vx))
+
+    def _on_odom(self, msg: Odometry) -> None:
+        self.averager.add(time_to_seconds(msg.header.stamp), float(msg.twist.twist.linear.x))
+
+    def _closed_loop_step(self, t: float) -> None:
+        if self._desired is None or self.switcher.state_at(t) is not SwitchState.FLYING:
+            return
+        period = float(self.switcher.active_genes(t)[1])
+        window = self.config.closed_loop_wingbeats * period
+        switch_end = self.switcher.segments[-1].t_start_s
+        if t - switch_end < window:
+            return
+        if self._last_cl_update is not None and t - self._last_cl_update < window:
+            return
+        measured = self.averager.mean(t, window)
+        if measured is None:
+            return
+        self._last_cl_update = t
+        v_model = self.pi.update(self._desired, measured, window)
+        if abs(v_model - self._model_speed) > self.config.closed_loop_deadband_mps:
+            self.get_logger().info(
+                f'closed loop: measured {measured:.3f} m/s, desired {self._desired:g}, model '
+                f'speed {self._model_speed:.3f} -> {v_model:.3f} m/s')
+            self._command(v_model)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of the ``controller`` executable."""
+    try:
+        return run_node(ControllerNode, args)
+    except Exception as err:  # SIGTERM race: rclpy shut the context down inside spin()
+        if 'context is not valid' in str(err) or not rclpy.ok():
+            return 0  # run_node's cleanup (destroy_node: bag/stream closed) already ran
+        raise
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,336 @@
+"""Flight analysis from bags: speed table (paper section IV), speed traces (Fig. 3), transitions.
+
+Conventions (the same as ``flap_sim.core.evaluation``): the steady window is the last
+``window_s`` of a flight (or of a schedule step) rounded down to whole wingbeats of the gait
+flown at its end; mean speed is ``Delta x / Delta t`` over the window, altitude change
+``Delta z`` over the window. Settling time of a step: the first time after the step's command
+from which the wingbeat-averaged speed stays inside ``+-band`` of the step's final mean.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flap_controller.core.bagio import read_messages
+
+LOG = logging.getLogger(__name__)
+
+#: The paper's speed table (section IV): desired -> (average speed, absolute error %).
+PAPER_SPEED_TABLE: dict[float, tuple[float, float]] = {
+    8.0: (10.15, 27.0), 10.0: (10.64, 6.4), 11.0: (11.23, 2.0), 13.0: (13.45, 3.5),
+    15.0: (15.39, 2.6), 20.0: (17.61, 12.0), 25.0: (33.94, 36.0),
+}
+
+DEFAULT_PERIOD_S = 0.3
+
+
+@dataclass
+class FlightSeries:
+    """Time series of one recorded flight (sim time in seconds)."""
+
+    t_s: np.ndarray
+    x_m: np.ndarray
+    z_m: np.ndarray
+    vx_mps: np.ndarray
+    desired: list[tuple[float, float]] = field(default_factory=list)
+    periods: list[tuple[float, float]] = field(default_factory=list)
+    source: str = ''
+
+    def period_at(self, t_s: float) -> float:
+        """Wingbeat period of the gait active at ``t_s`` (from active_kinematics)."""
+        period = self.periods[0][1] if self.periods else DEFAULT_PERIOD_S
+        for t, p in self.periods:
+            if t <= t_s:
+                period = p
+        return period
+
+    def desired_at(self, t_s: float) -> float:
+        """Desired speed in force at ``t_s`` (NaN if none recorded)."""
+        value = math.nan
+        for t, v in self.desired:
+            if t <= t_s:
+                value = v
+        return value
+
+
+def _stamp_s(stamp: Any) -> float:
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def load_flight(path: str | Path) -> FlightSeries:
+    """Read a flight bag: FlightState (else Odometry), desired speeds, active kinematics."""
+    rows: dict[str, list[tuple[float, float, float, float]]] = {'flight_state': [], 'odom': []}
+    desired: list[tuple[float, float]] = []
+    periods: list[tuple[float, float]] = []
+    for topic, msgtype, t_ns, msg in read_messages(path):
+        if msgtype == 'flap_msgs/msg/FlightState':
+            if int(msg.status) == 0:
+                rows['flight_state'].append((_stamp_s(msg.header.stamp), msg.x, msg.z, msg.vx))
+        elif msgtype == 'nav_msgs/msg/Odometry':
+            p, v = msg.pose.pose.position, msg.twist.twist.linear
+            rows['odom'].append((_stamp_s(msg.header.stamp), p.x, p.z, v.x))
+        elif msgtype == 'std_msgs/msg/Float64' and topic.endswith('desired_speed'):
+            if math.isfinite(msg.data):
+                desired.append((t_ns * 1e-9, float(msg.data)))
+        elif msgtype == 'flap_msgs/msg/WingKinematics':
+            if topic.endswith('active_kinematics') and math.isfinite(msg.period):
+                periods.append((t_ns * 1e-9, float(msg.period)))
+    source = 'flight_state' if rows['flight_state'] else 'odom'
+    data = np.array(rows[source], dtype=np.float64).reshape(-1, 4)
+    data = data[np.all(np.isfinite(data), axis=1)]
+    back = np.nonzero(np.diff(data[:, 0]) < -1e-6)[0]
+    if back.size:  # the simulator was reset: analyse what follows the last reset
+        data = data[int(back[-1]) + 1:]
+    data = data[np.argsort(data[:, 0], kind='stable')]
+    if data.shape[0]:
+        data = data[np.concatenate([[True], np.diff(data[:, 0]) > 0])]
+    if data.shape[0] < 2:
+        raise ValueError(f'bag {str(path)!r} has no flight_state or odom samples to analyse')
+    return FlightSeries(data[:, 0], data[:, 1], data[:, 2], data[:, 3], sorted(desired),
+                        sorted(periods), source)
+
+
+@dataclass(frozen=True)
+class WindowStats:
+    """Steady statistics over a window of whole wingbeats."""
+
+    t_start_s: float
+    t_end_s: float
+    mean_mps: float
+    altitude_change_m: float
+
+
+def window_stats(series: FlightSeries, t_end_s: float, window_s: float,
+                 t_min_s: float = -math.inf) -> WindowStats:
+    """Mean speed and altitude change over the last ``window_s`` before ``t_end_s``."""
+    period = series.period_at(t_end_s)
+    avail = t_end_s - max(t_min_s, float(series.t_s[0]))
+    length = min(window_s, avail)
+    n = max(int(math.floor(length / period + 1e-9)), 1)
+    span = min(n * period, avail) if avail > 0 else 0.0
+    t0 = t_end_s - span
+    if span <= 0.0:
+        return WindowStats(t0, t_end_s, math.nan, math.nan)
+    x0, x1 = np.interp([t0, t_end_s], series.t_s, series.x_m)
+    z0, z1 = np.interp([t0, t_end_s], series.t_s, series.z_m)
+    return WindowStats(t0, t_end_s, float((x1 - x0) / span), float(z1 - z0))
+
+
+def wingbeat_average(series: FlightSeries) -> np.ndarray:
+    """Speed averaged over the wingbeat ending at each sample (Delta x over one period)."""
+    t = series.t_s
+    period = np.full(t.shape, series.periods[0][1] if series.periods else DEFAULT_PERIOD_S)
+    for t_p, p in series.periods:
+        period[t >= t_p] = p
+    x0 = np.interp(t - period, t, series.x_m)
+    out = (series.x_m - x0) / period
+    out[t - period < t[0]] = np.nan
+    return out
+
+
+@dataclass(frozen=True)
+class SpeedRow:
+    """One line of the speed table."""
+
+    desired_mps: float
+    mean_mps: float
+    abs_error_pct: float
+    altitude_change_m: float
+    window_s: float = math.nan
+    sim_time_s: float = math.nan
+    note: str = ''
+
+
+def speed_row(series: FlightSeries, desired_mps: float | None, window_s: float,
+              note: str = '') -> SpeedRow:
+    """The speed-table line of one constant-command flight (window of whole wingbeats)."""
+    t_end = float(series.t_s[-1])
+    desired = series.desired_at(t_end) if desired_mps is None else desired_mps
+    stats = window_stats(series, t_end, window_s)
+    err = abs(stats.mean_mps - desired) / desired * 100.0 if desired > 0 else math.nan
+    if t_end < window_s and not note:
+        note = f'flight shorter than the window ({t_end:.1f} s < {window_s:g} s)'
+    return SpeedRow(float(desired), stats.mean_mps, err, stats.altitude_change_m,
+                    stats.t_end_s - stats.t_start_s, t_end, note)
+
+
+@dataclass(frozen=True)
+class StepRow:
+    """Metrics of one schedule step."""
+
+    t_command_s: float
+    desired_mps: float
+    mean_mps: float
+    abs_error_pct: float
+    settling_time_s: float
+    altitude_change_m: float
+
+
+def step_rows(series: FlightSeries, window_s: float, band: float = 0.05,
+              steps: Sequence[tuple[float, float]] | None = None) -> list[StepRow]:
+    """Per-step steady error and settling time of a flight with in-flight speed changes."""
+    schedule = list(steps) if steps is not None else _dedupe(series.desired)
+    if not schedule:
+        raise ValueError('no desired_speed commands in the bag (pass the schedule)')
+    avg = wingbeat_average(series)
+    t_last = float(series.t_s[-1])
+    rows: list[StepRow] = []
+    for i, (t_cmd, v_des) in enumerate(schedule):
+        t_end = schedule[i + 1][0] if i + 1 < len(schedule) else t_last
+        t_end = min(t_end, t_last)
+        if t_end <= t_cmd:
+            continue
+        stats = window_stats(series, t_end, window_s, t_min_s=t_cmd)
+        mean = stats.mean_mps
+        err = abs(mean - v_des) / v_des * 100.0
+        mask = (series.t_s >= t_cmd) & (series.t_s <= t_end) & np.isfinite(avg)
+        settle = math.nan
+        if mask.any() and math.isfinite(mean):
+            ts, vs = series.t_s[mask], avg[mask]
+            outside = np.abs(vs - mean) > band * abs(mean)
+            if not outside.any():
+                settle = 0.0
+            elif not outside[-1]:
+                last_out = int(np.nonzero(outside)[0][-1])
+                settle = float(ts[last_out + 1] - t_cmd)
+        rows.append(StepRow(t_cmd, v_des, mean, err, settle, stats.altitude_change_m))
+    return rows
+
+
+def _dedupe(desired: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    out: list[tuple[float, float]] = []
+    for t, v in desired:
+        if not out or out[-1][1] != v:
+            out.append((t, v))
+    return out
+
+
+# --------------------------------------------------------------------- writers
+def _fmt(v: float, digits: int = 2) -> str:
+    return f'{v:.{digits}f}' if math.isfinite(v) else 'n/a'
+
+
+def write_speed_table(rows: Sequence[SpeedRow], out_dir: str | Path) -> tuple[Path, Path]:
+    """Write speed_table.csv and speed_table.md (paper's numbers side by side)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path, md_path = out / 'speed_table.csv', out / 'speed_table.md'
+    with csv_path.open('w', newline='') as fh:
+        w = csv.writer(fh)
+        w.writerow(['desired_mps', 'mean_mps', 'abs_error_pct', 'altitude_change_m',
+                    'window_s', 'sim_time_s', 'note'])
+        for r in rows:
+            w.writerow([_fmt(r.desired_mps, 3), _fmt(r.mean_mps, 3), _fmt(r.abs_error_pct, 2),
+                        _fmt(r.altitude_change_m, 3), _fmt(r.window_s, 3),
+                        _fmt(r.sim_time_s, 2), r.note])
+    lines = ['| desired (m/s) | mean (m/s) | abs. error | altitude change (m) '
+             '| paper mean (m/s) | paper abs. error | note |',
+             '| ---: | ---: | ---: | ---: | ---: | ---: | --- |']
+    for r in rows:
+        paper = PAPER_SPEED_TABLE.get(round(r.desired_mps, 6))
+        p_mean, p_err = (f'{paper[0]:.2f}', f'{paper[1]:g} %') if paper else ('-', '-')
+        lines.append(f'| {_fmt(r.desired_mps, 1)} | {_fmt(r.mean_mps)} | '
+                     f'{_fmt(r.abs_error_pct, 1)} % | {_fmt(r.altitude_change_m)} | '
+                     f'{p_mean} | {p_err} | {r.note} |')
+    md_path.write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    return csv_path, md_path
+
+
+def write_step_table(rows: Sequence[StepRow], out_dir: str | Path,
+                     band: float = 0.05) -> tuple[Path, Path]:
+    """Write transitions.csv and transitions.md."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path, md_path = out / 'transitions.csv', out / 'transitions.md'
+    header = ['t_command_s', 'desired_mps', 'mean_mps', 'abs_error_pct', 'settling_time_s',
+              'altitude_change_m']
+    with csv_path.open('w', newline='') as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for r in rows:
+            w.writerow([_fmt(r.t_command_s, 3), _fmt(r.desired_mps, 3), _fmt(r.mean_mps, 3),
+                        _fmt(r.abs_error_pct, 2), _fmt(r.settling_time_s, 2),
+                        _fmt(r.altitude_change_m, 3)])
+    lines = [f'Settling: wingbeat-averaged speed stays within +-{band * 100:g} % of the '
+             "step's final mean.", '',
+             '| t command (s) | desired (m/s) | mean (m/s) | abs. error | settling (s) '
+             '| altitude change (m) |', '| ---: | ---: | ---: | ---: | ---: | ---: |']
+    for r in rows:
+        lines.append(f'| {_fmt(r.t_command_s, 1)} | {_fmt(r.desired_mps, 1)} | '
+                     f'{_fmt(r.mean_mps)} | {_fmt(r.abs_error_pct, 1)} % | '
+                     f'{_fmt(r.settling_time_s, 1)} | {_fmt(r.altitude_change_m)} |')
+    md_path.write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    return csv_path, md_path
+
+
+def plot_speed_traces(flights: Sequence[tuple[float, FlightSeries]], path: str | Path,
+                      title: str = 'Speed under the open-loop controller (cf. Fig. 3)') -> Path:
+    """Fig. 3: speed vs time for each desired speed (raw vx thin, wingbeat average thick)."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    fig, (ax, az) = plt.subplots(2, 1, figsize=(9, 7), sharex=True,
+                                 gridspec_kw={'height_ratios': [3, 1]})
+    colors = plt.get_cmap('viridis')(np.linspace(0, 0.9, max(len(flights), 1)))
+    for (desired, s), c in zip(flights, colors, strict=False):
+        ax.plot(s.t_s, s.vx_mps, color=c, lw=0.4, alpha=0.35)
+        ax.plot(s.t_s, wingbeat_average(s), color=c, lw=1.6, label=f'desired {desired:g} m/s')
+        ax.axhline(desired, color=c, ls='--', lw=0.8)
+        az.plot(s.t_s, s.z_m - s.z_m[0], color=c, lw=1.0)
+    az.set_ylabel('altitude change (m)')
+    az.set_xlabel('simulation time (s)')
+    az.grid(alpha=0.3)
+    ax.set_ylabel('speed (m/s)')
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, ncol=2)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_transitions(series: FlightSeries, rows: Sequence[StepRow], path: str | Path) -> Path:
+    """Fig. 4: speed during a flight with in-flight speed changes, desired speed as steps."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    fig, (ax, az) = plt.subplots(2, 1, figsize=(9, 7), sharex=True,
+                                 gridspec_kw={'height_ratios': [3, 1]})
+    az.plot(series.t_s, series.z_m - series.z_m[0], color='C1', lw=1.0)
+    az.set_ylabel('altitude change (m)')
+    az.set_xlabel('simulation time (s)')
+    az.grid(alpha=0.3)
+    ax.plot(series.t_s, series.vx_mps, color='0.6', lw=0.4, label='vx')
+    ax.plot(series.t_s, wingbeat_average(series), color='C0', lw=1.6, label='wingbeat average')
+    if rows:
+        ts = [r.t_command_s for r in rows] + [float(series.t_s[-1])]
+        vs = [r.desired_mps for r in rows]
+        ax.step(ts, vs + [vs[-1]], where='post', color='C3', ls='--', label='desired')
+        for r in rows:
+            if math.isfinite(r.settling_time_s):
+                ax.axvline(r.t_command_s + r.settling_time_s, color='C2', lw=0.6, ls=':')
+    for i, (t_p, _) in enumerate(series.periods[1:]):  # new gait flown (active_kinematics)
+        ax.axvline(t_p, color='C4', lw=0.8, ls='-.', label='gait switched' if i == 0 else None)
+    ax.set_ylabel('speed (m/s)')
+    ax.set_title('In-flight speed changes with zero-dihedral switching (cf. Fig. 4)')
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)

@@ -1,0 +1,170 @@
+"""Frozen configuration dataclasses of the controller and recorder nodes (the only defaults)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any
+
+#: Joint names for the three symmetric wing joints (DI, TWi, TWe).
+JOINTS_3: tuple[str, ...] = ('dihedral', 'inner_twist', 'outer_twist')
+#: Joint names when the simulator expects both wings.
+JOINTS_6: tuple[str, ...] = tuple(f'{side}_{j}' for side in ('left', 'right') for j in JOINTS_3)
+
+
+def _check_range(name: str, value: float, lo: float, hi: float, *, lo_open: bool = False) -> None:
+    ok = math.isfinite(value) and (value > lo if lo_open else value >= lo) and value <= hi
+    if not ok:
+        bracket = '(' if lo_open else '['
+        raise ValueError(f'{name}={value!r} outside the allowed range {bracket}{lo}, {hi}]')
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Parameters of the ``controller`` node (SI; degrees only in ``*_deg`` fields).
+
+    Attributes
+    ----------
+    model_path : str
+        The gait model (``model.yaml`` from ``flap analyze``); required by the node.
+    initial_speed_mps : float
+        Speed whose gait is flown before any command (clamped into the model's domain).
+    zero_threshold_deg : float
+        Dihedral band in which a switch may start, [0, 10] degrees.
+    min_hold_s : float
+        Shortest wing hold during a switch, (0, 1] s.
+    sample_dt_s : float
+        Spacing of the streamed trajectory points, [0.001, 0.05] s.
+    horizon_s : float
+        How far ahead of the latest simulation time each trajectory reaches, [0.05, 10] s.
+    publish_period_s : float
+        Wall-clock period of the re-sent trajectory, [0.005, 1] s.
+    refill_lead_s : float
+        Re-send as soon as the simulation is within this much of the end of what was sent.
+    command_lead_s : float
+        A new command takes effect no earlier than this after the latest simulation time, and
+        never before the end of the trajectory already sent (so what was sent never changes).
+    clock_wait_s : float
+        Under use_sim_time, wait this long (wall) for the first /clock before streaming with
+        stamp 0 (a lockstep simulator waits at t = 0 without publishing the clock).
+    six_joints : bool
+        Command ``left_*``/``right_*`` joints (both wings, same angles) instead of three.
+    closed_loop : bool
+        PI correction of the model input speed from the measured speed.
+    kp, ki : float
+        PI gains (per m/s of error; ki per second).
+    max_correction_mps : float
+        Bound on the correction added to the desired speed.
+    closed_loop_wingbeats : int
+        Wingbeats averaged per measurement, and between two corrections.
+    closed_loop_deadband_mps : float
+        Changes of the model speed smaller than this do not trigger a switch.
+    speed_source : str
+        ``flight_state`` (FlightState vx) or ``odom`` (Odometry twist.linear.x).
+    warn_throttle_s : float
+        Throttle period of repeated warnings about rejected commands.
+    """
+
+    model_path: str = ''
+    initial_speed_mps: float = 11.0
+    zero_threshold_deg: float = 2.0
+    min_hold_s: float = 0.05
+    sample_dt_s: float = 0.005
+    horizon_s: float = 0.5
+    publish_period_s: float = 0.05
+    refill_lead_s: float = 0.25
+    command_lead_s: float = 0.05
+    clock_wait_s: float = 0.5
+    six_joints: bool = False
+    closed_loop: bool = False
+    kp: float = 0.3
+    ki: float = 0.1
+    max_correction_mps: float = 5.0
+    closed_loop_wingbeats: int = 6
+    closed_loop_deadband_mps: float = 0.05
+    speed_source: str = 'flight_state'
+    warn_throttle_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        """Check every field against its allowed range (ValueError names the field)."""
+        _check_range('initial_speed_mps', self.initial_speed_mps, 0.0, 200.0)
+        _check_range('zero_threshold_deg', self.zero_threshold_deg, 0.0, 10.0)
+        _check_range('min_hold_s', self.min_hold_s, 0.0, 1.0, lo_open=True)
+        _check_range('sample_dt_s', self.sample_dt_s, 0.001, 0.05)
+        _check_range('horizon_s', self.horizon_s, 0.05, 10.0)
+        _check_range('publish_period_s', self.publish_period_s, 0.005, 1.0)
+        _check_range('refill_lead_s', self.refill_lead_s, 0.0, self.horizon_s)
+        _check_range('command_lead_s', self.command_lead_s, 0.0, 1.0)
+        _check_range('clock_wait_s', self.clock_wait_s, 0.0, 60.0)
+        _check_range('kp', self.kp, 0.0, 10.0)
+        _check_range('ki', self.ki, 0.0, 10.0)
+        _check_range('max_correction_mps', self.max_correction_mps, 0.0, 50.0)
+        _check_range('closed_loop_wingbeats', float(self.closed_loop_wingbeats), 1.0, 100.0)
+        _check_range('closed_loop_deadband_mps', self.closed_loop_deadband_mps, 0.0, 5.0)
+        _check_range('warn_throttle_s', self.warn_throttle_s, 0.0, 3600.0)
+        if self.horizon_s < 2 * self.sample_dt_s:
+            raise ValueError(f'horizon_s={self.horizon_s} must be >= 2 * sample_dt_s')
+        if self.speed_source not in ('flight_state', 'odom'):
+            raise ValueError(
+                f"speed_source={self.speed_source!r} must be 'flight_state' or 'odom'")
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Joint names of the published trajectory."""
+        return JOINTS_6 if self.six_joints else JOINTS_3
+
+    @property
+    def zero_threshold_rad(self) -> float:
+        """``zero_threshold_deg`` in radians."""
+        return math.radians(self.zero_threshold_deg)
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    """Parameters of the ``recorder`` node.
+
+    Attributes
+    ----------
+    output : str
+        The bag directory to create (must not exist).
+    topics : tuple of str
+        Topics to record (absolute or relative to the node namespace); empty = all discovered.
+    split_period_s : float
+        Wall-clock period after which the current MCAP file is closed (complete, indexed) and a
+        new one started, (0, 3600] s: after a SIGKILL everything up to the last closed file is
+        readable.
+    discovery_period_s : float
+        How often the graph is scanned for the recorded topics' types.
+    """
+
+    output: str = ''
+    topics: tuple[str, ...] = ()
+    split_period_s: float = 5.0
+    discovery_period_s: float = 0.2
+
+    def __post_init__(self) -> None:
+        """Check the fields."""
+        _check_range('split_period_s', self.split_period_s, 0.0, 3600.0, lo_open=True)
+        _check_range('discovery_period_s', self.discovery_period_s, 0.01, 60.0)
+        object.__setattr__(self, 'topics', tuple(str(t) for t in self.topics if str(t)))
+
+
+def from_mapping(cls: type, values: Mapping[str, Any]) -> Any:
+    """Build ``cls`` from a mapping, ignoring unknown keys; coerce ints/floats/tuples."""
+    kwargs: dict[str, Any] = {}
+    for f in fields(cls):
+        if f.name not in values:
+            continue
+        v = values[f.name]
+        default = getattr(cls, f.name, None)
+        if isinstance(default, bool):
+            v = bool(v)
+        elif isinstance(default, int):
+            v = int(v)
+        elif isinstance(default, float):
+            v = float(v)
+        elif isinstance(default, tuple):
+            v = tuple(v)
+        kwargs[f.name] = v
+    return cls(**kwargs)

@@ -1,0 +1,308 @@
+"""The controller node as a real process against an in-test fake simulator (real DDS)."""
+
+import math
+import random
+import struct
+import time
+
+import numpy as np
+import pytest
+
+from flap_sim.core.gait_model import GaitModel, ParameterModel, save_gait_model
+from flap_sim.orchestrator import NodeProcess, ros_environment
+
+pytestmark = pytest.mark.ros
+
+DOMAIN = (8.0, 25.0)
+
+
+def make_model(path):
+    """A hand-made gait model: amplitude and period vary linearly with speed."""
+    coef = {
+        'dihedral_amplitude_rad': (0.7, -0.015), 'period_s': (0.2, 0.01),
+        'inner_twist_offset_rad': (0.05,), 'inner_twist_amplitude_rad': (0.3,),
+        'inner_twist_phase': (0.25,), 'outer_twist_offset_rad': (-0.05,),
+        'outer_twist_amplitude_rad': (0.2,), 'outer_twist_phase': (0.6,)}
+    units = {'period_s': 's', 'inner_twist_phase': '1', 'outer_twist_phase': '1'}
+    model = GaitModel(DOMAIN, {n: ParameterModel(len(c) - 1, c, units.get(n, 'rad'))
+                               for n, c in coef.items()})
+    save_gait_model(model, path)
+    return model
+
+
+class FakeSim:
+    """Publishes /clock (and flight_state), records joint_command; lockstep, fast or realtime."""
+
+    def __init__(self, mode, vx_of_model_speed=None):
+        import rclpy
+        from rclpy.qos import DurabilityPolicy, QoSProfile
+        from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import Float64
+        from trajectory_msgs.msg import JointTrajectory
+
+        from flap_msgs.msg import FlightState, WingKinematics
+
+        self.rclpy = rclpy
+        self.Clock, self.FlightState, self.Float64 = Clock, FlightState, Float64
+        rclpy.init()
+        self.node = rclpy.create_node('fake_sim')
+        self.mode = mode
+        self.t = 0.0
+        self.trajs = []
+        self.active = []
+        self.model_speed = []
+        self.latest = None
+        self.executed = []
+        self.starved = 0
+        self.vx_of = vx_of_model_speed
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.clock_pub = self.node.create_publisher(Clock, '/clock', 10)
+        self.state_pub = self.node.create_publisher(FlightState, 'flight_state', 10)
+        self.speed_pub = self.node.create_publisher(Float64, '/desired_speed', 10)
+        self.node.create_subscription(JointTrajectory, 'joint_command', self._on_traj, 50)
+        self.node.create_subscription(WingKinematics, 'active_kinematics',
+                                      lambda m: self.active.append(m), latched)
+        self.node.create_subscription(Float64, 'model_speed',
+                                      lambda m: self.model_speed.append(m.data), latched)
+
+    def _on_traj(self, msg):
+        from flap_controller.convert import trajectory_arrays
+
+        arrays = trajectory_arrays(msg)
+        self.trajs.append(arrays)
+        self.latest = arrays
+
+    def spin(self, timeout=0.0):
+        self.rclpy.spin_once(self.node, timeout_sec=timeout)
+
+    def wait_for(self, pred, timeout_s):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.spin(0.01)
+            if pred():
+                return True
+        return False
+
+    def covered(self):
+        return -1.0 if self.latest is None else self.latest[1][-1]
+
+    def step(self, dt=0.01):
+        """Advance like the sim: lockstep only within coverage; record the executed command."""
+        if self.mode == 'lockstep' and self.t + dt > self.covered() + 1e-9:
+            return False
+        if self.latest is not None and self.t + dt > self.covered() + 1e-9:
+            self.starved += 1
+        self.t += dt
+        if self.latest is not None:
+            _, times, q, _, _ = self.latest
+            self.executed.append([self.t] + [float(np.interp(self.t, times, q[:, k]))
+                                             for k in range(q.shape[1])])
+        msg = self.publish_clock()
+        if self.vx_of is not None and self.model_speed:
+            fs = self.FlightState()
+            fs.header.stamp = msg.clock
+            fs.vx = float(self.vx_of(self.model_speed[-1]))
+            self.state_pub.publish(fs)
+        return True
+
+    def publish_clock(self):
+        sec = int(self.t)
+        msg = self.Clock()
+        msg.clock.sec, msg.clock.nanosec = sec, int(round((self.t - sec) * 1e9))
+        self.clock_pub.publish(msg)
+        return msg
+
+    def run_until(self, t_end, wall_s, rate=None, on_step=None):
+        deadline = time.monotonic() + wall_s
+        t_wall0 = time.monotonic()
+        while self.t < t_end and time.monotonic() < deadline:
+            self.spin(0.0)
+            if rate is not None and self.t > (time.monotonic() - t_wall0) * rate:
+                time.sleep(0.001)
+                continue
+            if self.step() and on_step is not None:
+                on_step(self.t)
+            elif self.mode == 'lockstep':
+                self.spin(0.002)
+        return self.t >= t_end
+
+    def close(self):
+        self.node.destroy_node()
+        self.rclpy.try_shutdown()
+
+
+@pytest.fixture
+def controller(tmp_path):
+    model_path = tmp_path / 'model.yaml'
+    model = make_model(model_path)
+    procs = []
+
+    def start(*params):
+        args = ['--ros-args', '-p', f'model_path:={model_path}', '-p', 'use_sim_time:=true',
+                '-p', 'warn_throttle_s:=0.5']
+        for p in params:
+            args += ['-p', p]
+        proc = NodeProcess('controller', args, env=ros_environment(),
+                           log_path=tmp_path / f'controller{len(procs)}.log')
+        proc.start()
+        procs.append(proc)
+        return proc, model
+
+    yield start
+    for p in procs:
+        p.stop()
+
+
+def assert_executed_continuous(sim, max_rate=40.0):
+    ex = np.array(sim.executed)
+    assert ex.shape[0] > 10
+    assert np.all(np.isfinite(ex))
+    jumps = np.abs(np.diff(ex[:, 1:], axis=0))
+    dts = np.diff(ex[:, 0])[:, None]
+    bad = np.nonzero(np.any(jumps > max_rate * dts + 1e-6, axis=1))[0]
+    assert bad.size == 0, (f'jump {jumps.max()} at t={ex[bad[0], 0]:.4f} '
+                           f'(starved steps {sim.starved})')
+
+
+@pytest.mark.parametrize('mode', ['lockstep', 'fast'])
+def test_streams_and_switches_in_sim_time(controller, mode):
+    proc, model = controller()
+    sim = FakeSim(mode)
+    try:
+        assert sim.wait_for(lambda: sim.latest is not None and sim.active, 20.0), \
+            proc.log_text()
+        np.testing.assert_allclose(
+            [sim.active[-1].period], [model.kinematics(11.0)[1]], atol=1e-12)
+        assert sim.wait_for(lambda: sim.speed_pub.get_subscription_count() >= 1, 10.0)
+        sent = {}
+
+        def on_step(t):
+            if t >= 1.0 and not sent:
+                sent['t'] = t
+                sim.speed_pub.publish(sim.Float64(data=20.0))
+
+        rate = None if mode == 'lockstep' else 5.0
+        assert sim.run_until(4.0, 40.0, rate=rate, on_step=on_step), \
+            f'sim time starved at {sim.t}'
+        sim.wait_for(lambda: len(sim.active) >= 2, 2.0)
+        assert sim.active[-1].period == pytest.approx(model.kinematics(20.0)[1])
+        assert_executed_continuous(sim)
+        if mode == 'fast':
+            assert sim.starved == 0
+        # every published trajectory: dense, finite, starting at (or before) sim time
+        for t0, times, q, qd, qdd in sim.trajs:
+            assert np.all(np.isfinite(q)) and np.all(np.isfinite(qd))
+            assert np.all(np.isfinite(qdd))
+            assert np.allclose(np.diff(times), 0.005, atol=1e-6)
+            assert times[-1] - t0 >= 0.5 - 1e-6 or mode == 'fast'
+    finally:
+        sim.close()
+
+
+def test_fuzz_desired_speed_1000_messages(controller):
+    proc, model = controller()
+    sim = FakeSim('lockstep')  # the clock advances only within coverage (as lockstep)
+    try:
+        assert sim.wait_for(lambda: sim.speed_pub.get_subscription_count() >= 1, 20.0)
+        assert sim.wait_for(lambda: sim.latest is not None, 20.0)
+        rng = random.Random(1234)
+        specials = [math.nan, math.inf, -math.inf, -1.0, -1e300, 0.0, 1e300, 5e-324, -0.0,
+                    7.99, 25.01, 1e6, 3.0]
+        raw_pub = sim.speed_pub
+        raw_sent = 0
+        for _i in range(1000):
+            r = rng.random()
+            if r < 0.3:
+                value = rng.choice(specials)
+            elif r < 0.6:
+                value = rng.uniform(-50.0, 80.0)
+            elif r < 0.7:
+                value = struct.unpack('<d', rng.randbytes(8))[0]  # any bit pattern
+            else:
+                value = rng.uniform(*DOMAIN)
+            if r > 0.95:  # malformed CDR: CDR header + random bytes of random length
+                try:
+                    raw_pub.publish(b'\x00\x01\x00\x00' + rng.randbytes(rng.randint(0, 20)))
+                    raw_sent += 1
+                except Exception:  # the middleware may refuse some byte strings
+                    pass
+            else:
+                raw_pub.publish(sim.Float64(data=value))
+            sim.step(0.002)
+            sim.spin(0.0)
+        raw_pub.publish(sim.Float64(data=12.5))
+        assert sim.run_until(sim.t + 3.0, 30.0)
+        assert proc.running(), proc.log_text()
+        assert sim.wait_for(lambda: sim.model_speed and sim.model_speed[-1] == 12.5, 5.0)
+        for _, times, q, qd, qdd in sim.trajs:
+            assert np.all(np.isfinite(q)) and np.all(np.isfinite(qd)) and np.all(
+                np.isfinite(qdd)) and np.all(np.isfinite(times))
+        for m in sim.active:
+            assert all(math.isfinite(getattr(m, f)) for f in (
+                'dihedral_amplitude', 'period', 'inner_twist_offset', 'outer_twist_phase'))
+        assert all(DOMAIN[0] <= v <= DOMAIN[1] for v in sim.model_speed)
+        assert_executed_continuous(sim)
+        log = proc.log_text()
+        assert raw_sent > 10
+        assert 'rejected' in log and 'outside the model domain [8, 25]' in log
+    finally:
+        sim.close()
+
+
+def test_closed_loop_removes_a_steady_offset(controller):
+    proc, model = controller('closed_loop:=true', 'kp:=0.5', 'ki:=0.5',
+                             'closed_loop_wingbeats:=2', 'initial_speed_mps:=12.0')
+    sim = FakeSim('lockstep', vx_of_model_speed=lambda v: v - 1.5)
+    try:
+        assert sim.wait_for(lambda: sim.latest is not None and sim.model_speed, 20.0)
+        assert sim.wait_for(lambda: sim.speed_pub.get_subscription_count() >= 1, 10.0)
+        sim.speed_pub.publish(sim.Float64(data=12.0))
+        assert sim.run_until(25.0, 60.0), f'starved at {sim.t}'
+        sim.wait_for(lambda: False, 0.3)
+        assert sim.model_speed[-1] == pytest.approx(13.5, abs=0.15), sim.model_speed
+        assert max(sim.model_speed) <= 12.0 + 5.0 + 1e-9  # bounded correction
+        assert_executed_continuous(sim)
+    finally:
+        sim.close()
+
+
+def test_bad_model_path_exits_2(tmp_path):
+    from pathlib import Path
+
+    params = Path(__file__).resolve().parents[1] / 'config' / 'controller.yaml'
+    proc = NodeProcess('controller', ['--ros-args', '--params-file', str(params), '-p',
+                                      f'model_path:={tmp_path}/none.yaml'],
+                       env=ros_environment(), log_path=tmp_path / 'c.log')
+    with proc:
+        assert proc.process.wait(timeout=20) == 2
+    assert 'cannot read gait model' in proc.log_text()
+
+
+def test_bad_parameter_names_field_and_range(tmp_path):
+    make_model(tmp_path / 'model.yaml')
+    proc = NodeProcess('controller', ['--ros-args', '-p', f'model_path:={tmp_path}/model.yaml',
+                                      '-p', 'zero_threshold_deg:=45.0'],
+                       env=ros_environment(), log_path=tmp_path / 'c.log')
+    with proc:
+        assert proc.process.wait(timeout=20) == 2
+    assert 'zero_threshold_deg=45.0 outside the allowed range [0.0, 10.0]' in proc.log_text()
+
+
+def test_simulator_reset_restarts_the_timeline(controller):
+    proc, model = controller()
+    sim = FakeSim('lockstep')
+    try:
+        assert sim.wait_for(lambda: sim.latest is not None, 20.0), proc.log_text()
+        assert sim.run_until(2.0, 30.0)
+        sim.t, sim.latest, sim.executed = 0.0, None, []  # reset: time back to 0
+        sim.publish_clock()  # the controller sees the time jump back
+        assert sim.wait_for(lambda: sim.latest is not None and sim.latest[0] < 0.1, 10.0), \
+            proc.log_text()
+        assert sim.wait_for(lambda: sim.speed_pub.get_subscription_count() >= 1, 10.0)
+        sim.speed_pub.publish(sim.Float64(data=20.0))
+        assert sim.run_until(1.6, 30.0), f'starved at {sim.t}'
+        assert sim.active[-1].period == pytest.approx(model.kinematics(20.0)[1])
+        assert_executed_continuous(sim)
+        assert 'reset' in proc.log_text()
+    finally:
+        sim.close()

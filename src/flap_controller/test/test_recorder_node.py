@@ -1,0 +1,123 @@
+"""The recorder node against a publisher process: clean stop (SIGINT) and SIGKILL recovery."""
+
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+from flap_controller.core.bagio import read_messages
+from flap_sim.orchestrator import NodeProcess, ros_environment, wait_until
+
+pytestmark = pytest.mark.ros
+
+PUBLISHER = textwrap.dedent("""
+    import rclpy
+    from flap_msgs.msg import FlightState, WingKinematics
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from std_msgs.msg import Float64
+    rclpy.init()
+    node = rclpy.create_node('pub')
+    fs = node.create_publisher(FlightState, 'flight_state', 100)
+    od = node.create_publisher(Odometry, 'odom', 100)
+    ds = node.create_publisher(Float64, '/desired_speed', 10)
+    wk = node.create_publisher(WingKinematics, 'active_kinematics',
+                               QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    wk.publish(WingKinematics(period=0.25, dihedral_amplitude=0.5))
+    state = {'i': 0}
+    def tick():
+        i = state['i']
+        m = FlightState()
+        m.header.stamp.sec, m.header.stamp.nanosec = i // 100, (i % 100) * 10_000_000
+        m.x, m.vx, m.z = 0.11 * i, 11.0, 100.0
+        m.joint_angles = [0.1, 0.2, float(i)]
+        m.reason = f'n{i}'
+        fs.publish(m)
+        o = Odometry()
+        o.header.stamp = m.header.stamp
+        o.twist.twist.linear.x = float(i)
+        od.publish(o)
+        if i % 50 == 0:
+            ds.publish(Float64(data=11.0 + i))
+        state['i'] = i + 1
+    node.create_timer(0.005, tick)
+    try:
+        rclpy.spin(node)
+    except BaseException:
+        pass
+""")
+
+TOPICS = "topics:=['/flight_state','/odom','/desired_speed','/active_kinematics','/absent']"
+
+
+@pytest.fixture
+def publisher(tmp_path):
+    env = ros_environment()
+    proc = subprocess.Popen([sys.executable, '-c', PUBLISHER], env=env,
+                            stdout=open(tmp_path / 'pub.log', 'wb'), stderr=subprocess.STDOUT)
+    yield env
+    proc.terminate()
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+def _recorder(tmp_path, env, bag, split):
+    return NodeProcess('recorder', ['--ros-args', '-p', f'output:={bag}', '-p', TOPICS,
+                                    '-p', f'split_period_s:={split}'], env=env,
+                       log_path=tmp_path / 'recorder.log')
+
+
+def _wait_recording(rec, n_topics=4):
+    ok = wait_until(lambda: rec.log_text().count('recording /') >= n_topics
+                    or not rec.running(), 30.0)
+    assert ok and rec.running(), rec.log_text()
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_signal_closes_a_complete_bag(tmp_path, publisher, sig):
+    bag = tmp_path / 'bag'
+    rec = _recorder(tmp_path, publisher, bag, 0.5).start()
+    try:
+        _wait_recording(rec)
+        time.sleep(1.5)
+    finally:
+        rec.process.send_signal(sig)
+        assert rec.process.wait(timeout=15) == 0, rec.log_text()
+    assert 'bag closed' in rec.log_text()
+    types, counts, last = {}, {}, {}
+    for topic, msgtype, _, msg in read_messages(bag):
+        types[topic] = msgtype
+        counts[topic] = counts.get(topic, 0) + 1
+        last[topic] = msg
+    assert types == {'/flight_state': 'flap_msgs/msg/FlightState',
+                     '/odom': 'nav_msgs/msg/Odometry',
+                     '/desired_speed': 'std_msgs/msg/Float64',
+                     '/active_kinematics': 'flap_msgs/msg/WingKinematics'}
+    assert counts['/flight_state'] > 50 and counts['/odom'] > 50
+    assert counts['/active_kinematics'] == 1  # latched, received although published before
+    fs = last['/flight_state']
+    i = int(fs.joint_angles[2])
+    assert fs.reason == f'n{i}' and fs.vx == 11.0 and fs.x == pytest.approx(0.11 * i)
+    assert last['/active_kinematics'].period == 0.25
+    assert not list(bag.glob('.open_*'))
+
+
+def test_sigkill_leaves_a_readable_bag(tmp_path, publisher):
+    bag = tmp_path / 'bag'
+    rec = _recorder(tmp_path, publisher, bag, 0.3).start()
+    try:
+        _wait_recording(rec)
+        time.sleep(2.0)
+    finally:
+        rec.kill()
+    values = [m.twist.twist.linear.x for topic, _, _, m in read_messages(bag)
+              if topic == '/odom']
+    assert len(values) > 100  # at least the closed files (all but the last 0.3 s)
+    assert values == sorted(values)
+    assert (bag / 'metadata.yaml').exists()
