@@ -21,6 +21,7 @@ from flap_sim.core.kinematics import (
     GENE_IS_ANGLE,
     check_genes_in_box,
 )
+from flap_sim.core.lanes import LANES
 from flap_sim.core.protocol import EvaluationProtocol
 from flap_sim.core.reference import TRAJECTORY_COLUMNS, evaluate_reference
 from flap_sim.core.units import deg_to_rad, rad_to_deg
@@ -102,36 +103,58 @@ def register_evaluate(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_evaluate)
 
 
+def _throughput(genes: np.ndarray, protocol: EvaluationProtocol, cores: int, kernel: str,
+                repeats: int) -> tuple[float, float, list[float]]:
+    """(best wall s, simulated s, all wall times) of evaluating ``genes`` ``repeats`` times."""
+    walls = []
+    sim_s = 0.0
+    for _ in range(max(1, repeats)):
+        start = time.perf_counter()
+        results = evaluate_batch(genes, protocol, threads=cores, kernel=kernel)
+        walls.append(time.perf_counter() - start)
+        sim_s = sum(r.sim_time_s for r in results)
+    return min(walls), sim_s, walls
+
+
 def _bench(args: argparse.Namespace) -> int:
     cores = int(args.cores) if args.cores else default_threads()
     if cores < 1:
         raise ValueError(f'cores={cores} outside the allowed range [1, {default_threads()}]')
+    if args.population < 1:
+        raise ValueError(f'population={args.population} outside the allowed range [1, 100000]')
     protocol = EvaluationProtocol()
     rng = np.random.default_rng(0)
     base = np.array([parse_gait([])])
     genes = np.repeat(base, args.population, axis=0)
     genes[:, 1] = rng.uniform(0.5, 0.7, args.population)  # all fly the whole 60 s
     start = time.perf_counter()
-    evaluate_batch(genes[:1], replace(protocol, duration_s=0.1, window_s=0.05), threads=1)
+    tiny = replace(protocol, duration_s=0.1, window_s=0.05)
+    evaluate_batch(np.repeat(genes[:1], LANES, axis=0), tiny, threads=1)
+    evaluate_batch(genes[:1], tiny, threads=1, kernel='scalar')
     compile_s = time.perf_counter() - start
-    start = time.perf_counter()
-    results = evaluate_batch(genes, protocol, threads=cores)
-    batch_s = time.perf_counter() - start
-    sim_s = sum(r.sim_time_s for r in results)
+    batch_s, sim_s, walls = _throughput(genes, protocol, cores, 'lanes', args.repeats)
+    n_scalar = min(args.population, cores)
+    scalar_s, scalar_sim_s, _ = _throughput(genes[:n_scalar], protocol, cores, 'scalar', 1)
     short = replace(protocol, duration_s=args.reference_seconds,
                     window_s=min(protocol.window_s, 0.5 * args.reference_seconds))
     start = time.perf_counter()
     ref = evaluate_reference(genes[0], short)
     ref_s = time.perf_counter() - start
     batch_rate = sim_s / batch_s / cores
+    scalar_rate = scalar_sim_s / scalar_s / min(cores, n_scalar)
     ref_rate = ref.sim_time_s / ref_s
     out = {
         'cores': cores,
         'population': args.population,
+        'lanes_per_worker': LANES,
         'jit_compile_or_cache_load_s': compile_s,
         'batch_wall_s': batch_s,
-        'batch_evals_per_s_per_core': len(results) / batch_s / cores,
+        'batch_wall_s_all_repeats': walls,
+        'batch_evals_per_s_per_core': args.population / batch_s / cores,
         'batch_sim_seconds_per_s_per_core': batch_rate,
+        'scalar_kernel_sim_seconds_per_s_per_core': scalar_rate,
+        'scalar_kernel_evals_per_s_per_core': scalar_rate / protocol.duration_s,
+        'lanes_over_scalar_kernel': batch_rate / scalar_rate,
         'reference_sim_seconds_per_s_per_core': ref_rate,
         'reference_evals_per_s_per_core': ref_rate / protocol.duration_s,
         'reference_note': f'reference timed on a {args.reference_seconds:g} s flight, scaled '
@@ -140,6 +163,9 @@ def _bench(args: argparse.Namespace) -> int:
         'strips_per_half_wing': 10,
         'dt_s': protocol.dt_s,
     }
+    if args.population < 2 * LANES * cores:
+        out['note'] = (f'the lane kernel fills {LANES} lanes per core: populations below '
+                       f'{2 * LANES * cores} leave lanes idle and under-state its throughput')
     if args.json:
         print(json.dumps(out, indent=2))
     else:
@@ -153,7 +179,8 @@ def register_bench(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser('bench', help='batch-engine and reference throughput')
     p.add_argument('--json', action='store_true', help='print JSON')
     p.add_argument('--cores', type=int, default=None, help='threads for the batch engine')
-    p.add_argument('--population', type=int, default=8, help='gaits in the batch')
+    p.add_argument('--population', type=int, default=64, help='gaits in the batch')
+    p.add_argument('--repeats', type=int, default=3, help='timed batch runs (best is reported)')
     p.add_argument('--reference-seconds', type=float, default=0.5,
                    help='simulated seconds for timing the reference')
     p.set_defaults(func=_bench)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -22,6 +22,9 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError as err:  # rclpy's RCLError: SIGTERM can invalidate the context mid-spin
+        if rclpy.ok() and 'context is not valid' not in str(err):
+            raise
     except ValueError as err:
         rclpy.logging.get_logger('flap').fatal(str(err))
         return 2

@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from flap_sim.core.batch import evaluate_batch
+from flap_sim.core import vecmath
+from flap_sim.core.batch import MIN_LANE_POPULATION, evaluate_batch
 from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER
 from flap_sim.core.protocol import STATUSES, EvaluationProtocol
 from flap_sim.core.reference import evaluate_reference
@@ -87,6 +88,52 @@ def test_invalid_violation_grows_when_earlier():
     v = [r.violation for r in results]
     assert len(v) > 2 and all(a >= b for a, b in zip(v[:-1], v[1:], strict=True))
     assert min(v) > 999.0
+
+
+def test_vecmath_matches_libm():
+    rng = np.random.default_rng(8)
+    y = rng.normal(size=20_000) * rng.choice([1e-6, 1.0, 1e6], 20_000)
+    x = rng.normal(size=20_000)
+    for a, b in list(zip(y, x, strict=True)) + [(0.0, -0.0), (-0.0, -1.0), (0.0, 0.0),
+                                                (1.0, 0.0), (-1.0, 0.0), (-0.0, 2.0)]:
+        ref = math.atan2(a, b)
+        assert vecmath.atan2(a, b) == pytest.approx(ref, rel=4.5e-16, abs=1e-300)
+        assert math.copysign(1.0, vecmath.atan2(a, b)) == math.copysign(1.0, ref)
+    for v in np.concatenate([rng.uniform(-600.0, 600.0, 5000), rng.uniform(-40.0, 30.0, 5000)]):
+        assert vecmath.exp(v) == pytest.approx(math.exp(v), rel=4.5e-16)
+    for v in np.concatenate([rng.uniform(-4.0, 4.0, 5000), rng.uniform(0.0, 2000.0, 5000)]):
+        s, c = vecmath.sin_cos(v)
+        assert s == pytest.approx(math.sin(v), rel=1e-15, abs=3e-16)
+        assert c == pytest.approx(math.cos(v), rel=1e-15, abs=3e-16)
+
+
+def test_lane_kernel_equals_scalar_kernel_and_reference():
+    genes = _random(40, 9)
+    lanes = evaluate_batch(genes, SHORT, kernel='lanes')
+    scalar = evaluate_batch(genes, SHORT, kernel='scalar')
+    for a, b in zip(lanes, scalar, strict=True):
+        assert a.status == b.status
+        assert a.speed_mps == pytest.approx(b.speed_mps, rel=1e-12, abs=1e-12)
+        assert a.power_w == pytest.approx(b.power_w, rel=1e-12, abs=1e-12)
+    for g, a in zip(genes[:3], lanes[:3], strict=True):
+        r = evaluate_reference(g, SHORT)
+        assert a.speed_mps == pytest.approx(r.speed_mps, rel=1e-9, abs=1e-12)
+        assert a.power_w == pytest.approx(r.power_w, rel=1e-9, abs=1e-12)
+
+
+def test_lane_kernel_independent_of_threads_and_order():
+    genes = _random(3 * MIN_LANE_POPULATION + 5, 10)
+    protocol = EvaluationProtocol(duration_s=1.0, window_s=0.5)
+    a = evaluate_batch(genes, protocol, threads=1)
+    b = evaluate_batch(genes, protocol, threads=2)
+    perm = np.random.default_rng(11).permutation(len(genes))
+    c = evaluate_batch(genes[perm], protocol, threads=2)
+    for i, (x, y) in enumerate(zip(a, b, strict=True)):
+        z = c[int(np.flatnonzero(perm == i)[0])]
+        assert (x.speed_mps, x.power_w, x.status, x.reason) == (
+            y.speed_mps, y.power_w, y.status, y.reason)
+        assert (x.speed_mps, x.power_w, x.status, x.reason) == (
+            z.speed_mps, z.power_w, z.status, z.reason)
 
 
 def test_determinism_and_thread_independence():

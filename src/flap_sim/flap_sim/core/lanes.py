@@ -1,0 +1,597 @@
+"""Population-lane batch kernel: LANES individuals advanced together so the math runs in SIMD.
+
+The physics and the order of operations are those of ``scalar_kernel.py`` (and so of the
+reference ``dynamics.py``); only the data layout differs. Each worker keeps one flat work array
+``W`` of ``N_ROWS`` rows x ``LANES`` lanes (lane = individual, innermost and contiguous; every
+row offset a compile-time constant) and runs each piece of a stage as a loop over the lanes,
+which LLVM vectorizes. libm's atan2/exp/sin/cos would stop it, so ``vecmath`` replaces them
+(about one ulp from libm: batch and reference still agree to ~1e-12, far inside the 1e-9 gate).
+Lanes have their own step counter: a lane whose individual finishes (guard trip or end of the
+protocol) is refilled at once from the worker's queue, so early failures cost nothing extra.
+Every lane computes exactly what it would compute alone, so results do not depend on the lane,
+the worker or the thread count.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from flap_sim.core import vecmath as vm
+from flap_sim.core.evaluation import (
+    RAW_DEV_ALL,
+    RAW_DEV_WINDOW,
+    RAW_K_WS,
+    RAW_LAST_STEP,
+    RAW_N_ALL,
+    RAW_N_STEPS,
+    RAW_N_WINDOW,
+    RAW_PNET_ALL,
+    RAW_PNET_WINDOW,
+    RAW_PPOS_ALL,
+    RAW_PPOS_WINDOW,
+    RAW_REASON,
+    RAW_SIZE,
+    RAW_TRIP_STEP,
+    RAW_WS_REACHED,
+    RAW_X_LAST,
+    RAW_X_WS,
+    RAW_Z0,
+    RAW_Z_LAST,
+    RAW_Z_WS,
+    REASON_NONE,
+)
+from flap_sim.core.scalar_kernel import (
+    C_A,
+    C_A0,
+    C_AT,
+    C_CD0,
+    C_CDA,
+    C_CDT,
+    C_CHORD,
+    C_DW,
+    C_G,
+    C_IB,
+    C_KI,
+    C_KIT,
+    C_LT,
+    C_M,
+    C_MB,
+    C_RHO,
+    C_SCALE,
+    C_ST,
+    C_STALL,
+    C_SW,
+    C_XBC,
+    C_XQC,
+    K_ESY,
+    K_ESZ,
+    K_INERTIA,
+    K_PCROSS,
+    K_PDOT,
+    K_QD0,
+    K_S1X,
+    K_S1Z,
+    K_S2X,
+    K_S2Z,
+    K_S3X,
+    K_S3Z,
+    K_SIZE,
+    P_AC0,
+    P_AC1,
+    P_AN0,
+    P_AN1,
+    P_BC0,
+    P_BC1,
+    P_BN0,
+    P_BN1,
+    P_CAX,
+    P_CAY,
+    P_CAZ,
+    P_CDX,
+    P_CDY,
+    P_CDZ,
+    P_CX,
+    P_CY,
+    P_CZ,
+    P_ESAX,
+    P_ESAY,
+    P_ESAZ,
+    P_ESDX,
+    P_ESDY,
+    P_ESDZ,
+    P_KC1,
+    P_KN0,
+    P_KN1,
+    P_NX,
+    P_NY,
+    P_NZ,
+    P_QD,
+    P_SIZE,
+    _guard,
+)
+from flap_sim.core.vecmath import PREFER_512_BIT  # noqa: F401  (re-exported)
+
+#: Individuals per worker advanced together (a multiple of the widest SIMD vector).
+LANES = 16
+L = LANES
+
+# rows of the work array
+R_G = 0  # 8 genes
+R_Y = 8  # state (6)
+R_YT = 14  # stage state (6)
+R_K1, R_K2, R_K3, R_K4 = 20, 26, 32, 38  # stage derivatives (6 each)
+R_ACC = 44  # body accelerations of the last stage (3)
+R_T = 47  # time at which _kin evaluates
+R_U, R_W, R_CTH, R_STH = 48, 49, 50, 51
+R_PAN = 52  # per panel: a_c, b_c, a_n, b_n (8)
+R_SUM = 60  # per panel: sum f_c, f_n, s f_c, s f_n (8)
+R_PPOS, R_PNET, R_TDI = 68, 69, 70
+R_TQ = 71  # per panel mass-point torque about r0 (6)
+R_KA = 80  # kinematics at t, t + dt/2, t + dt and a scratch set for refills
+R_KB = R_KA + K_SIZE
+R_KC = R_KB + K_SIZE
+R_KN = R_KC + K_SIZE
+N_ROWS = R_KN + K_SIZE
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _coefficients(alpha, sin_alpha, cos_alpha, a, a0, cd0, ki, stall, inv_scale):  # noqa: ANN001, ANN202, E501
+    """``aero.section_coefficients`` term for term, with the vectorizable exp and 1 / scale."""
+    cl_lin = a * (alpha - a0)
+    cd_lin = cd0 + ki * cl_lin * cl_lin
+    cl_plate = 2.0 * sin_alpha * cos_alpha
+    cd_plate = cd0 + 2.0 * sin_alpha * sin_alpha
+    sigma = 1.0 / (1.0 + vm.exp(-(abs(alpha) - stall) * inv_scale))
+    return (cl_lin + sigma * (cl_plate - cl_lin), cd_lin + sigma * (cd_plate - cd_lin))
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _cross(ax, ay, az, bx, by, bz):  # noqa: ANN001, ANN202
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _panel_kin(W, kb, k, ln, w, t, esy, esz, esdy, esdz, sp, cp, phid, phidd, x_qc, half_c):  # noqa: ANN001, ANN202, E501
+    b = (kb + k * P_SIZE) * L + ln
+    g_r, g_a, g_p = W[(R_G + 2 + 3 * k) * L + ln], W[(R_G + 3 + 3 * k) * L + ln], \
+        W[(R_G + 4 + 3 * k) * L + ln]
+    arg_k = w * t + 2.0 * math.pi * g_p
+    s_k, c_k = vm.sin_cos(arg_k)
+    tw = g_r + g_a * s_k
+    twd = g_a * w * c_k
+    twdd = -g_a * w * w * s_k
+    st, ct = vm.sin_cos(tw)
+    cx, cy, cz = ct, -st * sp, st * cp
+    nx, ny, nz = -st, -ct * sp, ct * cp
+    ox, oy, oz = phid, -twd * esy, -twd * esz
+    odx, ody, odz = phidd, -twdd * esy - twd * esdy, -twdd * esz - twd * esdz
+    edx, edy, edz = _cross(ox, oy, oz, 0.0, esy, esz)
+    cdx, cdy, cdz = _cross(ox, oy, oz, cx, cy, cz)
+    t1x, t1y, t1z = _cross(odx, ody, odz, 0.0, esy, esz)
+    t2x, t2y, t2z = _cross(ox, oy, oz, edx, edy, edz)
+    eax, eay, eaz = t1x + t2x, t1y + t2y, t1z + t2z
+    t1x, t1y, t1z = _cross(odx, ody, odz, cx, cy, cz)
+    t2x, t2y, t2z = _cross(ox, oy, oz, cdx, cdy, cdz)
+    cax, cay, caz = t1x + t2x, t1y + t2y, t1z + t2z
+    W[b + P_CX * L], W[b + P_CY * L], W[b + P_CZ * L] = cx, cy, cz
+    W[b + P_NX * L], W[b + P_NY * L], W[b + P_NZ * L] = nx, ny, nz
+    W[b + P_ESDX * L], W[b + P_ESDY * L], W[b + P_ESDZ * L] = edx, edy, edz
+    W[b + P_CDX * L], W[b + P_CDY * L], W[b + P_CDZ * L] = cdx, cdy, cdz
+    W[b + P_ESAX * L], W[b + P_ESAY * L], W[b + P_ESAZ * L] = eax, eay, eaz
+    W[b + P_CAX * L], W[b + P_CAY * L], W[b + P_CAZ * L] = cax, cay, caz
+    px0, pz0 = x_qc - half_c * cx, -half_c * cz
+    W[b + P_AC0 * L] = px0 * cz - pz0 * cx
+    W[b + P_AC1 * L] = -esz * cx
+    W[b + P_AN0 * L] = px0 * nz - pz0 * nx
+    W[b + P_AN1 * L] = -esz * nx
+    W[b + P_KC1 * L] = edx * cx + edy * cy + edz * cz
+    W[b + P_KN0 * L] = -half_c * (cdx * nx + cdy * ny + cdz * nz)
+    W[b + P_KN1 * L] = edx * nx + edy * ny + edz * nz
+    W[b + P_BC0 * L], W[b + P_BC1 * L] = x_qc * cz, -esz * cx
+    W[b + P_BN0 * L], W[b + P_BN1 * L] = x_qc * nz, -esz * nx
+    W[b + P_QD * L] = twd
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _kin_points(W, kb, k, i0, i1, x_qc, pt_s, pt_xi, pt_m):  # noqa: ANN001, ANN202
+    """Add the mass sums of points i0..i1 (all on panel ``k``, a constant)."""
+    b = (kb + k * P_SIZE) * L
+    for i in range(i0, i1):
+        s, xi, m = pt_s[i], pt_xi[i], pt_m[i]
+        for ln in range(L):
+            px = x_qc - xi * W[b + P_CX * L + ln]
+            pz = s * W[(kb + K_ESZ) * L + ln] - xi * W[b + P_CZ * L + ln]
+            vx = s * W[b + P_ESDX * L + ln] - xi * W[b + P_CDX * L + ln]
+            vz = s * W[b + P_ESDZ * L + ln] - xi * W[b + P_CDZ * L + ln]
+            ax = s * W[b + P_ESAX * L + ln] - xi * W[b + P_CAX * L + ln]
+            az = s * W[b + P_ESAZ * L + ln] - xi * W[b + P_CAZ * L + ln]
+            W[(kb + K_S1X) * L + ln] += 2.0 * m * px
+            W[(kb + K_S1Z) * L + ln] += 2.0 * m * pz
+            W[(kb + K_S2X) * L + ln] += 2.0 * m * vx
+            W[(kb + K_S2Z) * L + ln] += 2.0 * m * vz
+            W[(kb + K_S3X) * L + ln] += 2.0 * m * ax
+            W[(kb + K_S3Z) * L + ln] += 2.0 * m * az
+            W[(kb + K_PDOT) * L + ln] += 2.0 * m * (px * vx + pz * vz)
+            W[(kb + K_PCROSS) * L + ln] += 2.0 * m * (px * az - pz * ax)
+            W[(kb + K_INERTIA) * L + ln] += 2.0 * m * (px * px + pz * pz)
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _kin(W, kb, cst, pt_s, pt_xi, pt_m, n_in):  # noqa: ANN001, ANN202
+    """Joint-only quantities of every lane at the lane's time ``W[R_T]`` into rows kb..."""
+    two_pi = 2.0 * math.pi
+    x_qc = cst[C_XQC]
+    half_c = 0.5 * cst[C_CHORD]
+    for ln in range(L):
+        t = W[R_T * L + ln]
+        a_di = W[R_G * L + ln]
+        w = two_pi / W[(R_G + 1) * L + ln]
+        arg = w * t
+        s_arg, c_arg = vm.sin_cos(arg)
+        phi, phid, phidd = a_di * s_arg, a_di * w * c_arg, -a_di * w * w * s_arg
+        sp, cp = vm.sin_cos(phi)
+        esy, esz = cp, sp
+        esdy, esdz = -phid * sp, phid * cp
+        W[(kb + K_ESY) * L + ln], W[(kb + K_ESZ) * L + ln] = esy, esz
+        W[(kb + K_QD0) * L + ln] = phid
+        _panel_kin(W, kb, 0, ln, w, t, esy, esz, esdy, esdz, sp, cp, phid, phidd, x_qc, half_c)
+        _panel_kin(W, kb, 1, ln, w, t, esy, esz, esdy, esdz, sp, cp, phid, phidd, x_qc, half_c)
+        W[(kb + K_S1X) * L + ln] = cst[C_MB] * cst[C_XBC]
+        W[(kb + K_S1Z) * L + ln] = 0.0
+        W[(kb + K_S2X) * L + ln] = 0.0
+        W[(kb + K_S2Z) * L + ln] = 0.0
+        W[(kb + K_S3X) * L + ln] = 0.0
+        W[(kb + K_S3Z) * L + ln] = 0.0
+        W[(kb + K_PDOT) * L + ln] = 0.0
+        W[(kb + K_PCROSS) * L + ln] = 0.0
+        W[(kb + K_INERTIA) * L + ln] = 0.0
+    n_pin = 2 * n_in  # mass points of the inner panel (they come first)
+    _kin_points(W, kb, 0, 0, n_pin, x_qc, pt_s, pt_xi, pt_m)
+    _kin_points(W, kb, 1, n_pin, pt_s.size, x_qc, pt_s, pt_xi, pt_m)
+    for ln in range(L):
+        W[(kb + K_INERTIA) * L + ln] = cst[C_IB] + W[(kb + K_INERTIA) * L + ln]
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _panel_air(W, kb, k, ln, u, w, thd):  # noqa: ANN001, ANN202
+    """Air velocity coefficients (a + s b) of panel ``k`` in lane ``ln``; zero its sums."""
+    b = (kb + k * P_SIZE) * L + ln
+    rp = (R_PAN + 4 * k) * L + ln
+    cx, cz, nx, nz = W[b + P_CX * L], W[b + P_CZ * L], W[b + P_NX * L], W[b + P_NZ * L]
+    W[rp] = -(u * cx + w * cz + thd * W[b + P_AC0 * L])
+    W[rp + L] = -(thd * W[b + P_AC1 * L] + W[b + P_KC1 * L])
+    W[rp + 2 * L] = -(u * nx + w * nz + thd * W[b + P_AN0 * L] + W[b + P_KN0 * L])
+    W[rp + 3 * L] = -(thd * W[b + P_AN1 * L] + W[b + P_KN1 * L])
+    rs = (R_SUM + 4 * k) * L + ln
+    W[rs], W[rs + L], W[rs + 2 * L], W[rs + 3 * L] = 0.0, 0.0, 0.0, 0.0
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _strips(W, k, j0, j1, half_rho_c, cst, st_s, st_w):  # noqa: ANN001, ANN202
+    """Strip forces of strips j0..j1 (all on panel ``k``) summed into the panel sums."""
+    a, a0, cd0, ki = cst[C_A], cst[C_A0], cst[C_CD0], cst[C_KI]
+    stall, inv_scale = cst[C_STALL], 1.0 / cst[C_SCALE]
+    rp = (R_PAN + 4 * k) * L
+    rs = (R_SUM + 4 * k) * L
+    for j in range(j0, j1):
+        s = st_s[j]
+        hw = half_rho_c * st_w[j]
+        for ln in range(L):
+            wc = W[rp + ln] + s * W[rp + L + ln]
+            wn = W[rp + 2 * L + ln] + s * W[rp + 3 * L + ln]
+            vv = math.sqrt(wc * wc + wn * wn)
+            ok = vv > 0.0
+            inv = 1.0 / (vv if ok else 1.0)
+            alpha = vm.atan2(wn, -wc)
+            cl, cd = _coefficients(alpha, wn * inv, -wc * inv, a, a0, cd0, ki, stall, inv_scale)
+            h = hw * vv
+            f_c = h * (cl * wn + cd * wc) if ok else 0.0
+            f_n = h * (-cl * wc + cd * wn) if ok else 0.0
+            W[rs + ln] += f_c
+            W[rs + L + ln] += f_n
+            W[rs + 2 * L + ln] += s * f_c
+            W[rs + 3 * L + ln] += s * f_n
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _panel_load(W, kb, k, ln):  # noqa: ANN001, ANN202
+    """(f_x, f_z, m_y) of panel ``k`` of both wings in lane ``ln``."""
+    b = (kb + k * P_SIZE) * L + ln
+    rs = (R_SUM + 4 * k) * L + ln
+    sum_c, sum_n, sum_sc, sum_sn = W[rs], W[rs + L], W[rs + 2 * L], W[rs + 3 * L]
+    cx, cz, nx, nz = W[b + P_CX * L], W[b + P_CZ * L], W[b + P_NX * L], W[b + P_NZ * L]
+    return (2.0 * (cx * sum_c + nx * sum_n), 2.0 * (cz * sum_c + nz * sum_n),
+            2.0 * (W[b + P_BC0 * L] * sum_c + W[b + P_BC1 * L] * sum_sc
+                   + W[b + P_BN0 * L] * sum_n + W[b + P_BN1 * L] * sum_sn))
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _stage_post(W, ry, kb, rdy, cst, cit, sit):  # noqa: ANN001, ANN202
+    """Wing loads from the panel sums, fuselage, tail, and the 3x3 solve of one stage."""
+    rho, g = cst[C_RHO], cst[C_G]
+    stall, inv_scale = cst[C_STALL], 1.0 / cst[C_SCALE]
+    lt, m_tot = cst[C_LT], cst[C_M]
+    for ln in range(L):
+        u, w, cth, sth = W[R_U * L + ln], W[R_W * L + ln], W[R_CTH * L + ln], W[R_STH * L + ln]
+        thd = W[(ry + 5) * L + ln]
+        fx0, fz0, m0 = _panel_load(W, kb, 0, ln)
+        fx1, fz1, m1 = _panel_load(W, kb, 1, ln)
+        fwx = (0.0 + fx0) + fx1
+        fwz = (0.0 + fz0) + fz1
+        mw = (0.0 + m0) + m1
+        speed = math.sqrt(u * u + w * w)
+        kf = -0.5 * rho * cst[C_CDA] * speed
+        ffx, ffz = kf * u, kf * w
+        denom = 0.5 * rho * speed * speed * speed * cst[C_SW]
+        dpos = denom > 0.0
+        cl_wing = (-w * fwx + u * fwz) / (denom if dpos else 1.0) if dpos else 0.0
+        eps = cst[C_DW] * cl_wing
+        atx, atz = -u, -(w - thd * lt)
+        wct = atx * cit + atz * sit
+        wnt = -atx * sit + atz * cit
+        vt = math.sqrt(wct * wct + wnt * wnt)
+        alpha_t = vm.atan2(wnt, -wct) - eps
+        s_t, c_t = vm.sin_cos(alpha_t)
+        cl_t, cd_t = _coefficients(alpha_t, s_t, c_t, cst[C_AT], 0.0, cst[C_CDT], cst[C_KIT],
+                                   stall, inv_scale)
+        kt = 0.5 * rho * cst[C_ST] * vt
+        ftc = kt * (cl_t * wnt + cd_t * wct)
+        ftn = kt * (-cl_t * wct + cd_t * wnt)
+        tok = vt > 0.0
+        ftx = ftc * cit - ftn * sit if tok else 0.0
+        ftz = ftc * sit + ftn * cit if tok else 0.0
+        m_tail = -lt * ftz
+        gx, gz = -g * sth, -g * cth
+        s1x, s1z = W[(kb + K_S1X) * L + ln], W[(kb + K_S1Z) * L + ln]
+        fx = fwx + ffx + ftx + m_tot * gx
+        fz = fwz + ffz + ftz + m_tot * gz
+        m_o = mw + m_tail + (s1x * gz - s1z * gx)
+        r1 = fx + thd * thd * s1x + 2.0 * thd * W[(kb + K_S2Z) * L + ln] - W[(kb + K_S3X) * L + ln]
+        r2 = fz + thd * thd * s1z - 2.0 * thd * W[(kb + K_S2X) * L + ln] - W[(kb + K_S3Z) * L + ln]
+        r3 = m_o - 2.0 * thd * W[(kb + K_PDOT) * L + ln] - W[(kb + K_PCROSS) * L + ln]
+        schur = W[(kb + K_INERTIA) * L + ln] - (s1x * s1x + s1z * s1z) / m_tot
+        thdd = (r3 + (s1z * r1 - s1x * r2) / m_tot) / schur
+        ax_b = (r1 + s1z * thdd) / m_tot
+        az_b = (r2 - s1x * thdd) / m_tot
+        W[rdy * L + ln] = W[(ry + 3) * L + ln]
+        W[(rdy + 1) * L + ln] = W[(ry + 4) * L + ln]
+        W[(rdy + 2) * L + ln] = thd
+        W[(rdy + 3) * L + ln] = cth * ax_b - sth * az_b
+        W[(rdy + 4) * L + ln] = sth * ax_b + cth * az_b
+        W[(rdy + 5) * L + ln] = thdd
+        W[R_ACC * L + ln], W[(R_ACC + 1) * L + ln], W[(R_ACC + 2) * L + ln] = ax_b, az_b, thdd
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _derivs(W, ry, kb, rdy, cst, st_s, st_w, n_in, cit, sit):  # noqa: ANN001, ANN202
+    """State derivative of rows ry.. into rows rdy..; body accelerations into R_ACC."""
+    rho = cst[C_RHO]
+    half_rho_c = 0.5 * rho * cst[C_CHORD]
+    ns = st_s.size
+    for ln in range(L):
+        theta, vxw, vzw, thd = W[(ry + 2) * L + ln], W[(ry + 3) * L + ln], \
+            W[(ry + 4) * L + ln], W[(ry + 5) * L + ln]
+        sth, cth = vm.sin_cos(theta)
+        u = cth * vxw + sth * vzw
+        w = -sth * vxw + cth * vzw
+        W[R_U * L + ln], W[R_W * L + ln], W[R_CTH * L + ln], W[R_STH * L + ln] = u, w, cth, sth
+        _panel_air(W, kb, 0, ln, u, w, thd)
+        _panel_air(W, kb, 1, ln, u, w, thd)
+    _strips(W, 0, 0, n_in, half_rho_c, cst, st_s, st_w)
+    _strips(W, 1, n_in, ns, half_rho_c, cst, st_s, st_w)
+    _stage_post(W, ry, kb, rdy, cst, cit, sit)
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _point_torques(W, k, i0, i1, g, x_qc, pt_s, pt_xi, pt_m):  # noqa: ANN001, ANN202
+    """Torque about r0 of the mass points i0..i1 (all on panel ``k``) into R_TQ + 3 k."""
+    kb = R_KA
+    b = (kb + k * P_SIZE) * L
+    rt = (R_TQ + 3 * k) * L
+    for i in range(i0, i1):
+        s, xi, m = pt_s[i], pt_xi[i], pt_m[i]
+        for ln in range(L):
+            thd = W[(R_Y + 5) * L + ln]
+            gx, gz = -g * W[R_STH * L + ln], -g * W[R_CTH * L + ln]
+            ax_b, az_b, thdd = W[R_ACC * L + ln], W[(R_ACC + 1) * L + ln], W[(R_ACC + 2) * L + ln]
+            dx = -xi * W[b + P_CX * L + ln]
+            dy_ = s * W[(kb + K_ESY) * L + ln] - xi * W[b + P_CY * L + ln]
+            dz = s * W[(kb + K_ESZ) * L + ln] - xi * W[b + P_CZ * L + ln]
+            px, pz = x_qc + dx, dz
+            vx = s * W[b + P_ESDX * L + ln] - xi * W[b + P_CDX * L + ln]
+            vz = s * W[b + P_ESDZ * L + ln] - xi * W[b + P_CDZ * L + ln]
+            ax = ax_b - thdd * pz - thd * thd * px - 2.0 * thd * vz + s * W[b + P_ESAX * L + ln] \
+                - xi * W[b + P_CAX * L + ln]
+            ay = s * W[b + P_ESAY * L + ln] - xi * W[b + P_CAY * L + ln]
+            az = az_b + thdd * px - thd * thd * pz + 2.0 * thd * vx + s * W[b + P_ESAZ * L + ln] \
+                - xi * W[b + P_CAZ * L + ln]
+            fx, fy, fz = m * (ax - gx), m * ay, m * (az - gz)
+            cx_, cy_, cz_ = _cross(dx, dy_, dz, fx, fy, fz)
+            W[rt + ln] += cx_
+            W[rt + L + ln] += cy_
+            W[rt + 2 * L + ln] += cz_
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _joint_power(W, cst, n_in, pt_s, pt_xi, pt_m):  # noqa: ANN001, ANN202
+    """(positive, net) joint power at rows R_Y / R_KA right after their ``_derivs`` (which
+    left the panel force sums in R_SUM), into R_PPOS / R_PNET.
+
+    The aerodynamic torque about the DI axis, sum over strips of s (f_n c - f_c n)_x, is taken
+    from the panel sums: c_x sum(s f_n) - n_x sum(s f_c).
+    """
+    g = cst[C_G]
+    x_qc = cst[C_XQC]
+    kb = R_KA
+    for ln in range(L):
+        W[R_TQ * L + ln] = 0.0
+        W[(R_TQ + 1) * L + ln] = 0.0
+        W[(R_TQ + 2) * L + ln] = 0.0
+        W[(R_TQ + 3) * L + ln] = 0.0
+        W[(R_TQ + 4) * L + ln] = 0.0
+        W[(R_TQ + 5) * L + ln] = 0.0
+    n_pin = 2 * n_in
+    _point_torques(W, 0, 0, n_pin, g, x_qc, pt_s, pt_xi, pt_m)
+    _point_torques(W, 1, n_pin, pt_s.size, g, x_qc, pt_s, pt_xi, pt_m)
+    for ln in range(L):
+        tdi = W[R_TQ * L + ln] + W[(R_TQ + 3) * L + ln]
+        for k in range(2):
+            b = (kb + k * P_SIZE) * L + ln
+            rs = (R_SUM + 4 * k) * L + ln
+            tdi -= W[b + P_CX * L] * W[rs + 3 * L] - W[b + P_NX * L] * W[rs + 2 * L]
+        W[R_TDI * L + ln] = tdi
+    for ln in range(L):
+        esy, esz = W[(kb + K_ESY) * L + ln], W[(kb + K_ESZ) * L + ln]
+        tau_i = -(esy * W[(R_TQ + 1) * L + ln] + esz * W[(R_TQ + 2) * L + ln])
+        tau_e = -(esy * W[(R_TQ + 4) * L + ln] + esz * W[(R_TQ + 5) * L + ln])
+        p0 = W[R_TDI * L + ln] * W[(kb + K_QD0) * L + ln]
+        p1 = tau_i * W[(kb + P_QD) * L + ln]
+        p2 = tau_e * W[(kb + P_SIZE + P_QD) * L + ln]
+        W[R_PPOS * L + ln] = 2.0 * (max(p0, 0.0) + max(p1, 0.0) + max(p2, 0.0))
+        W[R_PNET * L + ln] = 2.0 * (p0 + p1 + p2)
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _load(W, rec, ln, ind, genes, theta0, speed0, n_steps_arr, k_ws_arr):  # noqa: ANN001, ANN202
+    """Put individual ``ind`` into lane ``ln`` at the protocol start."""
+    for m in range(8):
+        W[(R_G + m) * L + ln] = genes[ind, m]
+    for m in range(6):
+        W[(R_Y + m) * L + ln] = 0.0
+    W[(R_Y + 2) * L + ln], W[(R_Y + 3) * L + ln] = theta0, speed0
+    W[R_T * L + ln] = 0.0
+    for m in range(RAW_SIZE):
+        rec[ln, m] = 0.0
+    rec[ln, RAW_TRIP_STEP] = -1.0
+    rec[ln, RAW_K_WS], rec[ln, RAW_N_STEPS] = k_ws_arr[ind], n_steps_arr[ind]
+    if k_ws_arr[ind] == 0:
+        rec[ln, RAW_X_WS], rec[ln, RAW_Z_WS], rec[ln, RAW_WS_REACHED] = 0.0, 0.0, 1.0
+
+
+@numba.njit(cache=True, error_model='numpy')
+def _run_worker(idx, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, cst, st_s, st_w,  # noqa: ANN001, ANN202, E501
+                st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel, raw, cit, sit):
+    """Fly the individuals ``idx`` through LANES lanes, refilling lanes as individuals finish."""
+    W = np.zeros(N_ROWS * L)
+    rec = np.zeros((L, RAW_SIZE))
+    lane_ind = np.full(L, -1, dtype=np.int64)
+    steps = np.zeros(L, dtype=np.int64)
+    fresh = np.zeros(L, dtype=np.bool_)
+    for ln in range(L):  # idle lanes fly a harmless gait that is never recorded
+        W[(R_G + 1) * L + ln] = 0.5
+        W[(R_Y + 2) * L + ln], W[(R_Y + 3) * L + ln] = theta0, speed0
+    nxt = 0
+    live = 0
+    for ln in range(L):
+        if nxt < idx.size:
+            _load(W, rec, ln, idx[nxt], genes, theta0, speed0, n_steps_arr, k_ws_arr)
+            lane_ind[ln] = idx[nxt]
+            nxt += 1
+            live += 1
+    _kin(W, R_KA, cst, pt_s, pt_xi, pt_m, n_in)
+    half = 0.5 * dt
+    sixth = dt / 6.0
+    while live > 0:
+        for ln in range(L):
+            W[R_T * L + ln] = steps[ln] * dt + half
+        _kin(W, R_KB, cst, pt_s, pt_xi, pt_m, n_in)
+        for ln in range(L):
+            W[R_T * L + ln] = steps[ln] * dt + dt
+        _kin(W, R_KC, cst, pt_s, pt_xi, pt_m, n_in)
+        _derivs(W, R_Y, R_KA, R_K1, cst, st_s, st_w, n_in, cit, sit)
+        _joint_power(W, cst, n_in, pt_s, pt_xi, pt_m)
+        for m in range(6):
+            for ln in range(L):
+                W[(R_YT + m) * L + ln] = W[(R_Y + m) * L + ln] + half * W[(R_K1 + m) * L + ln]
+        _derivs(W, R_YT, R_KB, R_K2, cst, st_s, st_w, n_in, cit, sit)
+        for m in range(6):
+            for ln in range(L):
+                W[(R_YT + m) * L + ln] = W[(R_Y + m) * L + ln] + half * W[(R_K2 + m) * L + ln]
+        _derivs(W, R_YT, R_KB, R_K3, cst, st_s, st_w, n_in, cit, sit)
+        for m in range(6):
+            for ln in range(L):
+                W[(R_YT + m) * L + ln] = W[(R_Y + m) * L + ln] + dt * W[(R_K3 + m) * L + ln]
+        _derivs(W, R_YT, R_KC, R_K4, cst, st_s, st_w, n_in, cit, sit)
+        for m in range(6):
+            for ln in range(L):
+                W[(R_YT + m) * L + ln] = W[(R_Y + m) * L + ln] + sixth * (
+                    W[(R_K1 + m) * L + ln] + 2.0 * W[(R_K2 + m) * L + ln]
+                    + 2.0 * W[(R_K3 + m) * L + ln] + W[(R_K4 + m) * L + ln])
+        for r in range(K_SIZE):  # the end of this step is the start of the next
+            for ln in range(L):
+                W[(R_KA + r) * L + ln] = W[(R_KC + r) * L + ln]
+        refill = False
+        for ln in range(L):
+            ind = lane_ind[ln]
+            if ind < 0:
+                continue
+            k = steps[ln]
+            r = rec[ln]
+            ppos, pnet = W[R_PPOS * L + ln], W[R_PNET * L + ln]
+            if k >= r[RAW_K_WS]:
+                r[RAW_PPOS_WINDOW] += ppos
+                r[RAW_PNET_WINDOW] += pnet
+                r[RAW_N_WINDOW] += 1.0
+            r[RAW_PPOS_ALL] += ppos
+            r[RAW_PNET_ALL] += pnet
+            r[RAW_N_ALL] += 1.0
+            reason = _guard(W[R_YT * L + ln], W[(R_YT + 1) * L + ln],
+                                  W[(R_YT + 2) * L + ln], W[(R_YT + 3) * L + ln],
+                                  W[(R_YT + 4) * L + ln], W[(R_YT + 5) * L + ln],
+                                  guards[0], guards[1], guards[2])
+            done = False
+            if reason != REASON_NONE:
+                r[RAW_TRIP_STEP], r[RAW_REASON] = k + 1, reason
+                done = True
+            else:
+                for m in range(6):
+                    W[(R_Y + m) * L + ln] = W[(R_YT + m) * L + ln]
+                x, z = W[R_Y * L + ln], W[(R_Y + 1) * L + ln]
+                r[RAW_LAST_STEP], r[RAW_X_LAST], r[RAW_Z_LAST] = k + 1, x, z
+                r[RAW_DEV_ALL] = max(r[RAW_DEV_ALL], abs(z - r[RAW_Z0]))
+                k_ws = int(r[RAW_K_WS])
+                if k + 1 == k_ws:
+                    r[RAW_X_WS], r[RAW_Z_WS], r[RAW_WS_REACHED] = x, z, 1.0
+                if k + 1 >= k_ws:
+                    r[RAW_DEV_WINDOW] = max(r[RAW_DEV_WINDOW], abs(z - r[RAW_Z_WS]))
+                steps[ln] = k + 1
+                done = k + 1 >= n_steps_arr[ind]
+            if done:
+                for m in range(RAW_SIZE):
+                    raw[ind, m] = r[m]
+                lane_ind[ln] = -1
+                live -= 1
+                if nxt < idx.size:
+                    _load(W, rec, ln, idx[nxt], genes, theta0, speed0, n_steps_arr, k_ws_arr)
+                    lane_ind[ln] = idx[nxt]
+                    steps[ln] = 0
+                    nxt += 1
+                    live += 1
+                    fresh[ln] = True
+                    refill = True
+        if refill:  # kinematics at t = 0 for the new lanes only (scratch set, then copied)
+            for ln in range(L):
+                W[R_T * L + ln] = 0.0
+            _kin(W, R_KN, cst, pt_s, pt_xi, pt_m, n_in)
+            for ln in range(L):
+                if fresh[ln]:
+                    for r in range(K_SIZE):
+                        W[(R_KA + r) * L + ln] = W[(R_KN + r) * L + ln]
+                    fresh[ln] = False
+
+
+@numba.njit(cache=True, parallel=True, error_model='numpy')
+def fly_lanes(order, n_workers, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, cst,  # noqa: ANN001, ANN202, E501
+              st_s, st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel, raw, cit, sit):
+    """Fly the individuals ``order`` (indices into ``genes``), split over ``n_workers``."""
+    n = order.size
+    for c in numba.prange(n_workers):
+        lo = c * n // n_workers
+        hi = (c + 1) * n // n_workers
+        if hi > lo:
+            _run_worker(order[lo:hi], genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards,
+                        cst, st_s, st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel, raw, cit,
+                        sit)

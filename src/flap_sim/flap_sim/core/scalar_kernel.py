@@ -1,0 +1,398 @@
+"""Scalar batch kernel: the reference model compiled with numba, one individual per thread.
+
+Same physics as ``dynamics.py`` (see there for frames and conventions), reorganised for speed:
+everything that depends only on the joints (panel frames, mass sums, strip geometry) is computed
+once per distinct stage time (t, t + dt/2, t + dt; the end of one step is the start of the next),
+strip quantities are linear in span within a panel so only two coefficients per panel are kept,
+twist trigonometry is done once per panel, the mirrored wing is never computed (symmetry), the
+3x3 system is solved by elimination, joint torques are computed only at the first RK4 stage
+(where power is sampled), and all work buffers are allocated once per individual.
+
+It uses libm's atan2/exp/sin/cos exactly as the reference does. ``batch.py`` runs it when a
+trajectory is recorded; the population-lane kernel (``lanes.py``) shares its buffer layouts.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from flap_sim.core.aero import section_coefficients
+from flap_sim.core.dynamics import ModelParams
+from flap_sim.core.evaluation import (
+    RAW_DEV_ALL,
+    RAW_DEV_WINDOW,
+    RAW_K_WS,
+    RAW_LAST_STEP,
+    RAW_N_ALL,
+    RAW_N_STEPS,
+    RAW_N_WINDOW,
+    RAW_PNET_ALL,
+    RAW_PNET_WINDOW,
+    RAW_PPOS_ALL,
+    RAW_PPOS_WINDOW,
+    RAW_REASON,
+    RAW_TRIP_STEP,
+    RAW_WS_REACHED,
+    RAW_X0,
+    RAW_X_LAST,
+    RAW_X_WS,
+    RAW_Z0,
+    RAW_Z_LAST,
+    RAW_Z_WS,
+    REASON_NONE,
+    guard_reason,
+)
+
+_coefficients = numba.njit(cache=True, inline='always')(section_coefficients)
+_guard = numba.njit(cache=True, inline='always')(guard_reason)
+
+# constants vector layout
+(C_RHO, C_G, C_CHORD, C_XQC, C_A, C_A0, C_CD0, C_KI, C_STALL, C_SCALE, C_CDA, C_SW, C_ST, C_AT,
+ C_CDT, C_KIT, C_LT, C_IT, C_DW, C_M, C_MB, C_XBC, C_IB) = range(23)
+N_CONST = 23
+
+# kinematics buffer layout (one stage time): per panel block of P_SIZE, then the mass sums
+(P_CX, P_CY, P_CZ, P_NX, P_NY, P_NZ, P_ESDX, P_ESDY, P_ESDZ, P_CDX, P_CDY, P_CDZ, P_ESAX,
+ P_ESAY, P_ESAZ, P_CAX, P_CAY, P_CAZ, P_AC0, P_AC1, P_AN0, P_AN1, P_KC1, P_KN0, P_KN1, P_BC0,
+ P_BC1, P_BN0, P_BN1, P_QD) = range(30)
+P_SIZE = 30
+K_ESY, K_ESZ = 2 * P_SIZE, 2 * P_SIZE + 1
+(K_S1X, K_S1Z, K_S2X, K_S2Z, K_S3X, K_S3Z, K_PDOT, K_PCROSS, K_INERTIA, K_QD0) = range(
+    2 * P_SIZE + 2, 2 * P_SIZE + 12)
+K_SIZE = 2 * P_SIZE + 12
+N_TRAJ = 11
+
+
+def constants(params: ModelParams) -> np.ndarray:
+    """The ``C_*`` constants vector of ``params``."""
+    ac, geo = params.aircraft, params.geometry
+    c = np.zeros(N_CONST)
+    c[C_RHO], c[C_G], c[C_CHORD], c[C_XQC] = (ac.air_density_kgpm3, ac.gravity_mps2, geo.chord_m,
+                                              geo.quarter_chord_x_m)
+    c[C_A], c[C_A0], c[C_CD0], c[C_KI] = (ac.wing_lift_slope_per_rad, ac.zero_lift_angle_rad,
+                                          ac.profile_drag, params.wing_induced_factor)
+    c[C_STALL], c[C_SCALE], c[C_CDA], c[C_SW] = (ac.stall_angle_rad, params.stall_scale,
+                                                 ac.fuselage_drag_area_m2, ac.wing_area_m2)
+    c[C_ST], c[C_AT], c[C_CDT], c[C_KIT] = (ac.tail_area_m2, ac.tail_lift_slope_per_rad,
+                                            ac.tail_profile_drag, params.tail_induced_factor)
+    c[C_LT], c[C_IT] = ac.tail_arm_m, ac.tail_incidence_rad
+    c[C_DW] = ac.downwash_gradient / ac.wing_lift_slope_per_rad
+    c[C_M], c[C_MB], c[C_XBC] = ac.mass_kg, ac.body_mass_kg, geo.body_cg_x_m
+    c[C_IB] = ac.body_pitch_inertia_kgm2
+    return c
+
+
+@numba.njit(cache=True, inline='always')
+def _cross(ax, ay, az, bx, by, bz):  # noqa: ANN001, ANN202
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+@numba.njit(cache=True)
+def _kinematics(genes, t, cst, pt_s, pt_xi, pt_m, pt_panel, kin):  # noqa: ANN001, ANN202
+    """Fill ``kin`` with every joint-only quantity at time ``t``."""
+    two_pi = 2.0 * math.pi
+    w = two_pi / genes[1]
+    arg = w * t
+    phi, phid, phidd = genes[0] * math.sin(arg), genes[0] * w * math.cos(arg), \
+        -genes[0] * w * w * math.sin(arg)
+    cp, sp = math.cos(phi), math.sin(phi)
+    esy, esz = cp, sp
+    esdy, esdz = -phid * sp, phid * cp  # e_s_dot (x component 0)
+    kin[K_ESY], kin[K_ESZ] = esy, esz
+    kin[K_QD0] = phid
+    x_qc = cst[C_XQC]
+    half_c = 0.5 * cst[C_CHORD]
+    for k in range(2):
+        b = k * P_SIZE
+        arg_k = w * t + two_pi * genes[4 + 3 * k]
+        tw = genes[2 + 3 * k] + genes[3 + 3 * k] * math.sin(arg_k)
+        twd = genes[3 + 3 * k] * w * math.cos(arg_k)
+        twdd = -genes[3 + 3 * k] * w * w * math.sin(arg_k)
+        ct, st = math.cos(tw), math.sin(tw)
+        cx, cy, cz = ct, -st * sp, st * cp
+        nx, ny, nz = -st, -ct * sp, ct * cp
+        ox, oy, oz = phid, -twd * esy, -twd * esz  # Omega = phid x - twd e_s
+        odx, ody, odz = phidd, -twdd * esy - twd * esdy, -twdd * esz - twd * esdz
+        edx, edy, edz = _cross(ox, oy, oz, 0.0, esy, esz)  # = e_s_dot
+        cdx, cdy, cdz = _cross(ox, oy, oz, cx, cy, cz)
+        t1x, t1y, t1z = _cross(odx, ody, odz, 0.0, esy, esz)
+        t2x, t2y, t2z = _cross(ox, oy, oz, edx, edy, edz)
+        eax, eay, eaz = t1x + t2x, t1y + t2y, t1z + t2z
+        t1x, t1y, t1z = _cross(odx, ody, odz, cx, cy, cz)
+        t2x, t2y, t2z = _cross(ox, oy, oz, cdx, cdy, cdz)
+        cax, cay, caz = t1x + t2x, t1y + t2y, t1z + t2z
+        kin[b + P_CX], kin[b + P_CY], kin[b + P_CZ] = cx, cy, cz
+        kin[b + P_NX], kin[b + P_NY], kin[b + P_NZ] = nx, ny, nz
+        kin[b + P_ESDX], kin[b + P_ESDY], kin[b + P_ESDZ] = edx, edy, edz
+        kin[b + P_CDX], kin[b + P_CDY], kin[b + P_CDZ] = cdx, cdy, cdz
+        kin[b + P_ESAX], kin[b + P_ESAY], kin[b + P_ESAZ] = eax, eay, eaz
+        kin[b + P_CAX], kin[b + P_CAY], kin[b + P_CAZ] = cax, cay, caz
+        # 3/4-chord point p = r0 + s e_s - c/2 c_hat: A = p_x c_z - p_z c_x (pitch-rate term)
+        px0, pz0 = x_qc - half_c * cx, -half_c * cz
+        kin[b + P_AC0] = px0 * cz - pz0 * cx
+        kin[b + P_AC1] = -esz * cx
+        kin[b + P_AN0] = px0 * nz - pz0 * nx
+        kin[b + P_AN1] = -esz * nx
+        # joint velocity of that point, projected: s e_s_dot - c/2 c_dot
+        kin[b + P_KC1] = edx * cx + edy * cy + edz * cz
+        kin[b + P_KN0] = -half_c * (cdx * nx + cdy * ny + cdz * nz)
+        kin[b + P_KN1] = edx * nx + edy * ny + edz * nz
+        # quarter-chord point r0 + s e_s: moment arms
+        kin[b + P_BC0], kin[b + P_BC1] = x_qc * cz, -esz * cx
+        kin[b + P_BN0], kin[b + P_BN1] = x_qc * nz, -esz * nx
+        kin[b + P_QD] = twd
+    s1x = cst[C_MB] * cst[C_XBC]
+    s1z = s2x = s2z = s3x = s3z = pdot = pcross = 0.0
+    inertia = 0.0
+    for i in range(pt_s.size):
+        b = pt_panel[i] * P_SIZE
+        s, xi, m = pt_s[i], pt_xi[i], pt_m[i]
+        px = x_qc - xi * kin[b + P_CX]
+        pz = s * esz - xi * kin[b + P_CZ]
+        vx = s * kin[b + P_ESDX] - xi * kin[b + P_CDX]
+        vz = s * kin[b + P_ESDZ] - xi * kin[b + P_CDZ]
+        ax = s * kin[b + P_ESAX] - xi * kin[b + P_CAX]
+        az = s * kin[b + P_ESAZ] - xi * kin[b + P_CAZ]
+        s1x += 2.0 * m * px
+        s1z += 2.0 * m * pz
+        s2x += 2.0 * m * vx
+        s2z += 2.0 * m * vz
+        s3x += 2.0 * m * ax
+        s3z += 2.0 * m * az
+        pdot += 2.0 * m * (px * vx + pz * vz)
+        pcross += 2.0 * m * (px * az - pz * ax)
+        inertia += 2.0 * m * (px * px + pz * pz)
+    kin[K_S1X], kin[K_S1Z], kin[K_S2X], kin[K_S2Z] = s1x, s1z, s2x, s2z
+    kin[K_S3X], kin[K_S3Z], kin[K_PDOT], kin[K_PCROSS] = s3x, s3z, pdot, pcross
+    kin[K_INERTIA] = cst[C_IB] + inertia
+
+
+@numba.njit(cache=True)
+def _derivatives(y, kin, cst, st_s, st_w, st_panel, n_in, dy, acc, fc, fn):  # noqa: ANN001, ANN202
+    """State derivative into ``dy``; body accelerations into ``acc``; strip forces into fc, fn."""
+    rho, g = cst[C_RHO], cst[C_G]
+    theta, vxw, vzw, thd = y[2], y[3], y[4], y[5]
+    cth, sth = math.cos(theta), math.sin(theta)
+    u = cth * vxw + sth * vzw
+    w = -sth * vxw + cth * vzw
+    half_rho_c = 0.5 * rho * cst[C_CHORD]
+    fwx = fwz = mw = 0.0
+    for k in range(2):
+        b = k * P_SIZE
+        cx, cz, nx, nz = kin[b + P_CX], kin[b + P_CZ], kin[b + P_NX], kin[b + P_NZ]
+        a_c = -(u * cx + w * cz + thd * kin[b + P_AC0])
+        b_c = -(thd * kin[b + P_AC1] + kin[b + P_KC1])
+        a_n = -(u * nx + w * nz + thd * kin[b + P_AN0] + kin[b + P_KN0])
+        b_n = -(thd * kin[b + P_AN1] + kin[b + P_KN1])
+        sum_c = sum_n = sum_sc = sum_sn = 0.0
+        j0 = 0 if k == 0 else n_in
+        j1 = n_in if k == 0 else st_s.size
+        for j in range(j0, j1):
+            s = st_s[j]
+            wc = a_c + s * b_c
+            wn = a_n + s * b_n
+            vv = math.sqrt(wc * wc + wn * wn)
+            f_c = f_n = 0.0
+            if vv > 0.0:
+                alpha = math.atan2(wn, -wc)
+                cl, cd = _coefficients(alpha, wn / vv, -wc / vv, cst[C_A], cst[C_A0],
+                                       cst[C_CD0], cst[C_KI], cst[C_STALL], cst[C_SCALE])
+                h = half_rho_c * st_w[j] * vv
+                f_c = h * (cl * wn + cd * wc)
+                f_n = h * (-cl * wc + cd * wn)
+            fc[j] = f_c
+            fn[j] = f_n
+            sum_c += f_c
+            sum_n += f_n
+            sum_sc += s * f_c
+            sum_sn += s * f_n
+        fwx += 2.0 * (cx * sum_c + nx * sum_n)
+        fwz += 2.0 * (cz * sum_c + nz * sum_n)
+        mw += 2.0 * (kin[b + P_BC0] * sum_c + kin[b + P_BC1] * sum_sc
+                     + kin[b + P_BN0] * sum_n + kin[b + P_BN1] * sum_sn)
+    speed = math.sqrt(u * u + w * w)
+    kf = -0.5 * rho * cst[C_CDA] * speed
+    ffx, ffz = kf * u, kf * w
+    denom = 0.5 * rho * speed * speed * speed * cst[C_SW]
+    cl_wing = (-w * fwx + u * fwz) / denom if denom > 0.0 else 0.0
+    eps = cst[C_DW] * cl_wing
+    lt = cst[C_LT]
+    atx, atz = -u, -(w - thd * lt)  # air at the tail point (-l_t, 0, 0)
+    cit, sit = math.cos(cst[C_IT]), math.sin(cst[C_IT])
+    wct = atx * cit + atz * sit
+    wnt = -atx * sit + atz * cit
+    vt = math.sqrt(wct * wct + wnt * wnt)
+    ftx = ftz = 0.0
+    if vt > 0.0:
+        alpha_t = math.atan2(wnt, -wct) - eps
+        cl_t, cd_t = _coefficients(alpha_t, math.sin(alpha_t), math.cos(alpha_t), cst[C_AT],
+                                   0.0, cst[C_CDT], cst[C_KIT], cst[C_STALL], cst[C_SCALE])
+        kt = 0.5 * rho * cst[C_ST] * vt
+        ftc = kt * (cl_t * wnt + cd_t * wct)
+        ftn = kt * (-cl_t * wct + cd_t * wnt)
+        ftx = ftc * cit - ftn * sit
+        ftz = ftc * sit + ftn * cit
+    m_tail = -lt * ftz
+    m_tot = cst[C_M]
+    gx, gz = -g * sth, -g * cth
+    s1x, s1z = kin[K_S1X], kin[K_S1Z]
+    fx = fwx + ffx + ftx + m_tot * gx
+    fz = fwz + ffz + ftz + m_tot * gz
+    m_o = mw + m_tail + (s1x * gz - s1z * gx)
+    r1 = fx + thd * thd * s1x + 2.0 * thd * kin[K_S2Z] - kin[K_S3X]
+    r2 = fz + thd * thd * s1z - 2.0 * thd * kin[K_S2X] - kin[K_S3Z]
+    r3 = m_o - 2.0 * thd * kin[K_PDOT] - kin[K_PCROSS]
+    schur = kin[K_INERTIA] - (s1x * s1x + s1z * s1z) / m_tot
+    thdd = (r3 + (s1z * r1 - s1x * r2) / m_tot) / schur
+    ax_b = (r1 + s1z * thdd) / m_tot
+    az_b = (r2 - s1x * thdd) / m_tot
+    dy[0], dy[1], dy[2] = vxw, vzw, thd
+    dy[3] = cth * ax_b - sth * az_b
+    dy[4] = sth * ax_b + cth * az_b
+    dy[5] = thdd
+    acc[0], acc[1], acc[2] = ax_b, az_b, thdd
+    return speed, math.atan2(-w, u)
+
+
+@numba.njit(cache=True)
+def _joint_power(y, kin, cst, st_s, st_panel, pt_s, pt_xi, pt_m, pt_panel, acc, fc, fn):  # noqa: ANN001, ANN202, E501
+    """(positive, net) joint power of both wings at the state of the last ``_derivatives``."""
+    theta, thd = y[2], y[5]
+    g = cst[C_G]
+    gx, gz = -g * math.sin(theta), -g * math.cos(theta)
+    ax_b, az_b, thdd = acc[0], acc[1], acc[2]
+    esy, esz = kin[K_ESY], kin[K_ESZ]
+    x_qc = cst[C_XQC]
+    tau_di = 0.0
+    tx0 = ty0 = tz0 = tx1 = ty1 = tz1 = 0.0  # mass-point torque about r0, per panel
+    for i in range(pt_s.size):
+        b = pt_panel[i] * P_SIZE
+        s, xi, m = pt_s[i], pt_xi[i], pt_m[i]
+        dx = -xi * kin[b + P_CX]
+        dy_ = s * esy - xi * kin[b + P_CY]
+        dz = s * esz - xi * kin[b + P_CZ]
+        px, pz = x_qc + dx, dz
+        vx = s * kin[b + P_ESDX] - xi * kin[b + P_CDX]
+        vz = s * kin[b + P_ESDZ] - xi * kin[b + P_CDZ]
+        ax = ax_b - thdd * pz - thd * thd * px - 2.0 * thd * vz + s * kin[b + P_ESAX] \
+            - xi * kin[b + P_CAX]
+        ay = s * kin[b + P_ESAY] - xi * kin[b + P_CAY]
+        az = az_b + thdd * px - thd * thd * pz + 2.0 * thd * vx + s * kin[b + P_ESAZ] \
+            - xi * kin[b + P_CAZ]
+        fx, fy, fz = m * (ax - gx), m * ay, m * (az - gz)
+        cx_, cy_, cz_ = _cross(dx, dy_, dz, fx, fy, fz)
+        if pt_panel[i] == 0:
+            tx0 += cx_
+            ty0 += cy_
+            tz0 += cz_
+        else:
+            tx1 += cx_
+            ty1 += cy_
+            tz1 += cz_
+    tau_di = tx0 + tx1
+    for j in range(st_s.size):  # aero: arm s e_s, force fc c_hat + fn n_hat -> s (fn c - fc n)
+        b = st_panel[j] * P_SIZE
+        s = st_s[j]
+        tau_di -= s * (fn[j] * kin[b + P_CX] - fc[j] * kin[b + P_NX])
+    tau_i = -(esy * ty0 + esz * tz0)
+    tau_e = -(esy * ty1 + esz * tz1)
+    p0 = tau_di * kin[K_QD0]
+    p1 = tau_i * kin[P_QD]
+    p2 = tau_e * kin[P_SIZE + P_QD]
+    pos = 2.0 * (max(p0, 0.0) + max(p1, 0.0) + max(p2, 0.0))
+    return pos, 2.0 * (p0 + p1 + p2)
+
+
+@numba.njit(cache=True, parallel=True)
+def fly_batch_scalar(genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, cst, st_s, st_w,  # noqa: ANN001, ANN202, E501
+               st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel, active, raw, traj, record_every):
+    n = genes.shape[0]
+    for ind in numba.prange(n):
+        if not active[ind]:
+            continue
+        gi = genes[ind]
+        n_steps, k_ws = n_steps_arr[ind], k_ws_arr[ind]
+        r = raw[ind]
+        kin_a = np.empty(K_SIZE)
+        kin_b = np.empty(K_SIZE)
+        kin_c = np.empty(K_SIZE)
+        y = np.zeros(6)
+        yt = np.empty(6)
+        k1 = np.empty(6)
+        k2 = np.empty(6)
+        k3 = np.empty(6)
+        k4 = np.empty(6)
+        acc = np.empty(3)
+        fc = np.empty(st_s.size)
+        fn = np.empty(st_s.size)
+        y[2], y[3] = theta0, speed0
+        r[RAW_TRIP_STEP] = -1.0
+        r[RAW_K_WS], r[RAW_N_STEPS] = k_ws, n_steps
+        r[RAW_X0], r[RAW_Z0], r[RAW_X_LAST], r[RAW_Z_LAST] = 0.0, 0.0, 0.0, 0.0
+        if k_ws == 0:
+            r[RAW_X_WS], r[RAW_Z_WS], r[RAW_WS_REACHED] = 0.0, 0.0, 1.0
+        _kinematics(gi, 0.0, cst, pt_s, pt_xi, pt_m, pt_panel, kin_a)
+        half = 0.5 * dt
+        sixth = dt / 6.0
+        for k in range(n_steps):
+            t = k * dt
+            _kinematics(gi, t + half, cst, pt_s, pt_xi, pt_m, pt_panel, kin_b)
+            _kinematics(gi, t + dt, cst, pt_s, pt_xi, pt_m, pt_panel, kin_c)
+            airspeed, alpha = _derivatives(y, kin_a, cst, st_s, st_w, st_panel, n_in, k1, acc,
+                                           fc, fn)
+            ppos, pnet = _joint_power(y, kin_a, cst, st_s, st_panel, pt_s, pt_xi, pt_m,
+                                      pt_panel, acc, fc, fn)
+            if record_every > 0 and k % record_every == 0 and k // record_every < traj.shape[1]:
+                row = traj[ind, k // record_every]
+                row[0], row[1], row[2], row[3] = t, y[0], y[1], y[2]
+                row[4], row[5] = airspeed, alpha
+                row[6] = gi[0] * math.sin(2.0 * math.pi / gi[1] * t)
+                for jj in range(2):
+                    row[7 + jj] = gi[2 + 3 * jj] + gi[3 + 3 * jj] * math.sin(
+                        2.0 * math.pi / gi[1] * t + 2.0 * math.pi * gi[4 + 3 * jj])
+                row[9], row[10] = ppos, pnet
+            for m in range(6):
+                yt[m] = y[m] + half * k1[m]
+            _derivatives(yt, kin_b, cst, st_s, st_w, st_panel, n_in, k2, acc, fc, fn)
+            for m in range(6):
+                yt[m] = y[m] + half * k2[m]
+            _derivatives(yt, kin_b, cst, st_s, st_w, st_panel, n_in, k3, acc, fc, fn)
+            for m in range(6):
+                yt[m] = y[m] + dt * k3[m]
+            _derivatives(yt, kin_c, cst, st_s, st_w, st_panel, n_in, k4, acc, fc, fn)
+            for m in range(6):
+                yt[m] = y[m] + sixth * (k1[m] + 2.0 * k2[m] + 2.0 * k3[m] + k4[m])
+            if k >= k_ws:
+                r[RAW_PPOS_WINDOW] += ppos
+                r[RAW_PNET_WINDOW] += pnet
+                r[RAW_N_WINDOW] += 1.0
+            r[RAW_PPOS_ALL] += ppos
+            r[RAW_PNET_ALL] += pnet
+            r[RAW_N_ALL] += 1.0
+            reason = _guard(yt[0], yt[1], yt[2], yt[3], yt[4], yt[5], guards[0], guards[1],
+                            guards[2])
+            if reason != REASON_NONE:
+                r[RAW_TRIP_STEP], r[RAW_REASON] = k + 1, reason
+                break
+            for m in range(6):
+                y[m] = yt[m]
+            r[RAW_LAST_STEP], r[RAW_X_LAST], r[RAW_Z_LAST] = k + 1, y[0], y[1]
+            r[RAW_DEV_ALL] = max(r[RAW_DEV_ALL], abs(y[1] - r[RAW_Z0]))
+            if k + 1 == k_ws:
+                r[RAW_X_WS], r[RAW_Z_WS], r[RAW_WS_REACHED] = y[0], y[1], 1.0
+            if k + 1 >= k_ws:
+                r[RAW_DEV_WINDOW] = max(r[RAW_DEV_WINDOW], abs(y[1] - r[RAW_Z_WS]))
+            kin_a, kin_c = kin_c, kin_a
+
+
+def model_arrays(params: ModelParams) -> tuple:
+    """Constants and strip / mass-point arrays of ``params`` in the kernels' argument order."""
+    geo = params.geometry
+    n_in = int(np.sum(geo.strip_panel == 0))
+    return (constants(params), geo.strip_span_m.astype(np.float64),
+            geo.strip_width_m.astype(np.float64), geo.strip_panel.astype(np.int64), n_in,
+            params.point_span_m.astype(np.float64), params.point_offset_m.astype(np.float64),
+            params.point_mass_kg.astype(np.float64), params.point_panel.astype(np.int64))
