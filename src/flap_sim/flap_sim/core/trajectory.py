@@ -1,0 +1,383 @@
+"""Joint-trajectory commands: validation, a quintic-Hermite buffer and lockstep coverage.
+
+Commands carry knots (time, q, qd, qdd) for the three symmetric joints (DI, TWi, TWe). Between
+two knots the buffer interpolates with a quintic Hermite polynomial that matches position,
+rate and acceleration at both ends, so q, qd and qdd are continuous everywhere (both segments
+meeting at a knot share its values, however they were obtained). Missing rates or accelerations
+are estimated by finite differences. A new command is spliced in: knots of the old one before
+the new first point are kept, and a knot with the current state is added at ``now`` when the
+segment being flown would otherwise change, so the motion stays C2 at the splice. A point at
+exactly ``now`` (within half a microsecond) sets the state there, e.g. right after a reset.
+Past the last knot the joints decelerate to rest over ``stop_time_s`` (another quintic) and hold.
+``covered_until_s`` (the last knot) is what the lockstep mode may advance to.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+#: The three symmetric joint names (both wings move alike).
+SYMMETRIC_JOINT_NAMES: tuple[str, ...] = ('dihedral', 'inner_twist', 'outer_twist')
+
+#: The six joint names of both wings, as published on ``joint_states``.
+SIX_JOINT_NAMES: tuple[str, ...] = (
+    'left_dihedral', 'right_dihedral', 'left_inner_twist', 'right_inner_twist',
+    'left_outer_twist', 'right_outer_twist')
+
+#: Index of each six-joint name in (DI, TWi, TWe).
+SIX_TO_SYMMETRIC: tuple[int, ...] = (0, 0, 1, 1, 2, 2)
+
+#: Times closer than this are the same instant [s].
+TIME_EPS_S = 5e-7
+
+#: Largest allowed difference between the left and right values of a joint.
+MIRROR_TOLERANCE = 1e-9
+
+
+class TrajectoryError(ValueError):
+    """A command was rejected; the message names the field and the allowed range."""
+
+
+@dataclass(frozen=True)
+class TrajectoryLimits:
+    """What a command may ask for: joint envelope, rates, accelerations, timing, size."""
+
+    lower_rad: np.ndarray
+    upper_rad: np.ndarray
+    max_rate_rad_s: float = 200.0
+    max_accel_rad_s2: float = 1e5
+    max_age_s: float = 1.0
+    max_horizon_s: float = 3600.0
+    max_points: int = 200_000
+
+
+@dataclass(frozen=True)
+class JointCommand:
+    """A validated command: absolute knot times and (n, 3) q, qd, qdd for (DI, TWi, TWe)."""
+
+    times_s: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+
+
+def _mapping(joint_names: Sequence[str]) -> list[int]:
+    names = list(joint_names)
+    if len(set(names)) != len(names):
+        raise TrajectoryError(f'joint_names {names} contain duplicates')
+    for allowed in (SYMMETRIC_JOINT_NAMES, SIX_JOINT_NAMES):
+        if sorted(names) == sorted(allowed):
+            if allowed is SYMMETRIC_JOINT_NAMES:
+                return [SYMMETRIC_JOINT_NAMES.index(n) for n in names]
+            return [SIX_TO_SYMMETRIC[SIX_JOINT_NAMES.index(n)] for n in names]
+    raise TrajectoryError(
+        f'joint_names {names} must be the 3 names {list(SYMMETRIC_JOINT_NAMES)} or the 6 names '
+        f'{list(SIX_JOINT_NAMES)} (any order)')
+
+
+def _columns(rows: np.ndarray, index: list[int], field: str) -> np.ndarray:
+    """Map (n, len(names)) values to (n, 3), checking that mirrored joints agree."""
+    out = np.zeros((rows.shape[0], 3))
+    seen: dict[int, int] = {}
+    for col, k in enumerate(index):
+        if k in seen:
+            diff = np.abs(rows[:, col] - rows[:, seen[k]])
+            if np.any(diff > MIRROR_TOLERANCE):
+                i = int(np.argmax(diff))
+                raise TrajectoryError(
+                    f'points[{i}].{field}: left and right {SYMMETRIC_JOINT_NAMES[k]} differ by '
+                    f'{diff[i]:.3g} (allowed {MIRROR_TOLERANCE:g}): the wings move symmetrically')
+        else:
+            seen[k] = col
+            out[:, k] = rows[:, col]
+    return out
+
+
+def _matrix(values: Sequence[Sequence[float]], width: int, field: str, optional: bool
+            ) -> np.ndarray | None:
+    lengths = {len(v) for v in values}
+    if optional and lengths == {0}:
+        return None
+    for i, v in enumerate(values):
+        if len(v) != width:
+            allowed = f'0 or {width}' if optional else f'{width}'
+            raise TrajectoryError(
+                f'points[{i}].{field} has {len(v)} values; expected {allowed} (one per joint '
+                f'name, and the same for every point)')
+    arr = np.array(values, dtype=np.float64).reshape(len(values), width)
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        raise TrajectoryError(f'points[{i}].{field}[{j}]={float(arr[i, j])!r} must be finite')
+    return arr
+
+
+def _derivative(times: np.ndarray, values: np.ndarray) -> np.ndarray:
+    if times.size < 2:
+        return np.zeros_like(values)
+    return np.gradient(values, times, axis=0, edge_order=1)
+
+
+def parse_command(joint_names: Sequence[str], stamp_s: float, times_from_start_s: Sequence[float],
+                  positions: Sequence[Sequence[float]], velocities: Sequence[Sequence[float]],
+                  accelerations: Sequence[Sequence[float]], now_s: float,
+                  limits: TrajectoryLimits) -> JointCommand:
+    """Validate a trajectory command and return it in absolute time for (DI, TWi, TWe).
+
+    ``stamp_s`` 0 means "now". Raises ``TrajectoryError`` (a ``ValueError``) naming the field.
+    """
+    n = len(times_from_start_s)
+    if n == 0:
+        raise TrajectoryError('points: empty trajectory (at least 1 point required)')
+    if n > limits.max_points:
+        raise TrajectoryError(f'points: {n} points, allowed at most {limits.max_points}')
+    if not (len(positions) == len(velocities) == len(accelerations) == n):
+        raise TrajectoryError('points: positions, velocities and accelerations per point')
+    if not math.isfinite(stamp_s) or stamp_s < 0.0:
+        raise TrajectoryError(f'header.stamp={stamp_s!r} must be finite and >= 0')
+    index = _mapping(joint_names)
+    width = len(index)
+    tfs = np.array(times_from_start_s, dtype=np.float64)
+    if not np.all(np.isfinite(tfs)) or np.any(tfs < 0.0):
+        raise TrajectoryError('points[].time_from_start must be finite and >= 0')
+    if np.any(np.diff(tfs) <= TIME_EPS_S):
+        i = int(np.argmax(np.diff(tfs) <= TIME_EPS_S)) + 1
+        raise TrajectoryError(f'points[{i}].time_from_start must increase strictly')
+    base = now_s if stamp_s == 0.0 else stamp_s
+    if base < now_s - limits.max_age_s:
+        raise TrajectoryError(
+            f'header.stamp={base:.6f} s is {now_s - base:.3f} s in the past; allowed at most '
+            f'{limits.max_age_s:g} s (sim time now {now_s:.6f} s; stamp 0 means now)')
+    times = base + tfs
+    if times[-1] <= now_s + TIME_EPS_S:
+        raise TrajectoryError(
+            f'points: the last point (t={times[-1]:.6f} s) is not after sim time now '
+            f'({now_s:.6f} s): the trajectory lies in the past')
+    if times[-1] > now_s + limits.max_horizon_s:
+        raise TrajectoryError(
+            f'points[{n - 1}].time_from_start: t={times[-1]:.3f} s is more than '
+            f'{limits.max_horizon_s:g} s after sim time now ({now_s:.3f} s)')
+    q_raw = _matrix(positions, width, 'positions', optional=False)
+    assert q_raw is not None
+    q = _columns(q_raw, index, 'positions')
+    for k in range(3):
+        lo, hi = limits.lower_rad[k], limits.upper_rad[k]
+        out = (q[:, k] < lo - 1e-12) | (q[:, k] > hi + 1e-12)
+        if out.any():
+            i = int(np.argmax(out))
+            raise TrajectoryError(
+                f'points[{i}].positions ({SYMMETRIC_JOINT_NAMES[k]})={float(q[i, k])!r} rad '
+                f'outside the joint limits [{lo:.6g}, {hi:.6g}] rad')
+    qd_raw = _matrix(velocities, width, 'velocities', optional=True)
+    qd = _derivative(times, q) if qd_raw is None else _columns(qd_raw, index, 'velocities')
+    qdd_raw = _matrix(accelerations, width, 'accelerations', optional=True)
+    if qdd_raw is None:
+        qdd = _derivative(times, qd)
+    else:
+        qdd = _columns(qdd_raw, index, 'accelerations')
+    for field, arr, bound in (('velocities', qd, limits.max_rate_rad_s),
+                              ('accelerations', qdd, limits.max_accel_rad_s2)):
+        over = np.abs(arr) > bound
+        if over.any():
+            i, k = np.argwhere(over)[0]
+            raise TrajectoryError(
+                f'points[{i}].{field} ({SYMMETRIC_JOINT_NAMES[k]})={float(arr[i, k])!r} '
+                f'outside the allowed range [{-bound:g}, {bound:g}]')
+    return JointCommand(times, q, qd, qdd)
+
+
+def quintic_hermite(t: np.ndarray, t0: np.ndarray, h: np.ndarray, p0: np.ndarray,
+                    v0: np.ndarray, a0: np.ndarray, p1: np.ndarray, v1: np.ndarray,
+                    a1: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position, rate and acceleration of quintic Hermite segments at times ``t``.
+
+    Each row of the (m, 3) end values belongs to the segment [t0, t0 + h] of that row.
+    """
+    s = ((t - t0) / h)[:, None]
+    hh = h[:, None]
+    s2, s3 = s * s, s * s * s
+    s4, s5 = s3 * s, s3 * s2
+    # Basis functions (h0 = 1 - h3 is folded into p0 + h3 (p1 - p0)) and their s-derivatives.
+    h1 = s - 6 * s3 + 8 * s4 - 3 * s5
+    h2 = 0.5 * s2 - 1.5 * s3 + 1.5 * s4 - 0.5 * s5
+    h3 = 10 * s3 - 15 * s4 + 6 * s5
+    h4 = -4 * s3 + 7 * s4 - 3 * s5
+    h5 = 0.5 * s3 - s4 + 0.5 * s5
+    d0 = -30 * s2 + 60 * s3 - 30 * s4
+    d1 = 1 - 18 * s2 + 32 * s3 - 15 * s4
+    d2 = s - 4.5 * s2 + 6 * s3 - 2.5 * s4
+    d4 = -12 * s2 + 28 * s3 - 15 * s4
+    d5 = 1.5 * s2 - 4 * s3 + 2.5 * s4
+    e0 = -60 * s + 180 * s2 - 120 * s3
+    e1 = -36 * s + 96 * s2 - 60 * s3
+    e2 = 1 - 9 * s + 18 * s2 - 10 * s3
+    e4 = -24 * s + 84 * s2 - 60 * s3
+    e5 = 3 * s - 12 * s2 + 10 * s3
+    dp = p1 - p0
+    q = p0 + h1 * hh * v0 + h2 * hh * hh * a0 + h3 * dp + h4 * hh * v1 + h5 * hh * hh * a1
+    qd = (-d0 * dp + d1 * hh * v0 + d2 * hh * hh * a0 + d4 * hh * v1 + d5 * hh * hh * a1) / hh
+    qdd = (-e0 * dp + e1 * hh * v0 + e2 * hh * hh * a0 + e4 * hh * v1 + e5 * hh * hh * a1) / (
+        hh * hh)
+    return q, qd, qdd
+
+
+def covered_steps(covered_until_s: float, now_s: float, dt_s: float, max_steps: int) -> int:
+    """How many whole steps of ``dt_s`` from ``now_s`` end at or before ``covered_until_s``."""
+    if not math.isfinite(covered_until_s) or covered_until_s < now_s + dt_s - TIME_EPS_S:
+        return 0
+    steps = math.floor((covered_until_s - now_s + TIME_EPS_S) / dt_s)
+    return max(0, min(max_steps, steps))
+
+
+class TrajectoryBuffer:
+    """Knots of the commanded joint motion, interpolated C2; coverage for the lockstep mode."""
+
+    #: Samples per segment when checking the rates and accelerations of new segments.
+    CHECK_SAMPLES = 9
+
+    def __init__(self, limits: TrajectoryLimits, stop_time_s: float = 0.2) -> None:
+        self.limits = limits
+        self.stop_time_s = float(stop_time_s)
+        self.reset(0.0)
+
+    def reset(self, now_s: float, q_rad: np.ndarray | None = None,
+              qd_rad_s: np.ndarray | None = None, qdd_rad_s2: np.ndarray | None = None) -> None:
+        """Forget every command; start from ``q_rad`` (default zeros) at ``now_s``.
+
+        With rates (and accelerations) given, the joints decelerate to rest from them.
+        """
+        def row(v: np.ndarray | None) -> np.ndarray:
+            return np.zeros((1, 3)) if v is None else np.asarray(v, np.float64).reshape(1, 3)
+
+        self._t = np.array([float(now_s)])
+        self._q, self._qd, self._qdd = row(q_rad).copy(), row(qd_rad_s).copy(), row(
+            qdd_rad_s2).copy()
+        self._commanded = False
+        self._update_stop()
+
+    @property
+    def commanded(self) -> bool:
+        """True once a command has been accepted since the last reset."""
+        return self._commanded
+
+    @property
+    def covered_until_s(self) -> float:
+        """Sim time up to which commands define the motion (-inf before any command)."""
+        return float(self._t[-1]) if self._commanded else -math.inf
+
+    @property
+    def knot_count(self) -> int:
+        """Number of knots held (memory stays bounded by pruning)."""
+        return int(self._t.size)
+
+    def _update_stop(self) -> None:
+        t_e, q_e, v_e = self._t[-1], self._q[-1], self._qd[-1]
+        self._q_stop = np.clip(q_e + 0.5 * v_e * self.stop_time_s, self.limits.lower_rad,
+                               self.limits.upper_rad)
+        self._t_stop = float(t_e) + self.stop_time_s
+
+    def sample(self, t_s: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Joint angles, rates and accelerations (m, 3) at the times ``t_s`` (m,)."""
+        t = np.atleast_1d(np.asarray(t_s, dtype=np.float64))
+        m = t.size
+        q = np.empty((m, 3))
+        qd = np.empty((m, 3))
+        qdd = np.empty((m, 3))
+        n = self._t.size
+        idx = np.searchsorted(self._t, t, side='right') - 1
+        before = idx < 0
+        if before.any():
+            q[before], qd[before], qdd[before] = self._q[0], self._qd[0], self._qdd[0]
+        inner = (idx >= 0) & (idx < n - 1)
+        if inner.any():
+            i = idx[inner]
+            t0 = self._t[i]
+            q[inner], qd[inner], qdd[inner] = quintic_hermite(
+                t[inner], t0, self._t[i + 1] - t0, self._q[i], self._qd[i], self._qdd[i],
+                self._q[i + 1], self._qd[i + 1], self._qdd[i + 1])
+        stop = (idx == n - 1) & (t <= self._t_stop)
+        if stop.any():
+            k = int(stop.sum())
+            t0 = np.full(k, self._t[-1])
+            zeros = np.zeros((k, 3))
+            q[stop], qd[stop], qdd[stop] = quintic_hermite(
+                t[stop], t0, np.full(k, self.stop_time_s), np.broadcast_to(self._q[-1], (k, 3)),
+                np.broadcast_to(self._qd[-1], (k, 3)), np.broadcast_to(self._qdd[-1], (k, 3)),
+                np.broadcast_to(self._q_stop, (k, 3)), zeros, zeros)
+        hold = (idx == n - 1) & (t > self._t_stop)
+        if hold.any():
+            q[hold], qd[hold], qdd[hold] = self._q_stop, 0.0, 0.0
+        return q, qd, qdd
+
+    def insert(self, command: JointCommand, now_s: float) -> None:
+        """Splice ``command`` in at sim time ``now_s``; raise ``TrajectoryError`` if it whips.
+
+        On error the buffer is unchanged.
+        """
+        times = command.times_s
+        t_first = float(times[0])
+        nxt = int(np.searchsorted(self._t, now_s, side='right'))
+        survives = nxt < self._t.size and self._t[nxt] < t_first - TIME_EPS_S
+        ahead = times > now_s + TIME_EPS_S
+        at_now = np.abs(times - now_s) <= TIME_EPS_S
+        take = ahead | at_now
+        if survives:
+            keep = np.arange(max(nxt - 1, 0), self._t.size)
+            keep = keep[self._t[keep] < t_first - TIME_EPS_S]
+            head = (self._t[keep], self._q[keep], self._qd[keep], self._qdd[keep])
+        elif at_now.any():
+            head = (np.empty(0), np.empty((0, 3)), np.empty((0, 3)), np.empty((0, 3)))
+        else:
+            q, qd, qdd = self.sample(now_s)
+            head = (np.array([now_s]), q, qd, qdd)
+        new_t = np.concatenate([head[0], times[take]])
+        if at_now.any():
+            new_t[head[0].size] = now_s
+        new_q = np.concatenate([head[1], command.q[take]])
+        new_qd = np.concatenate([head[2], command.qd[take]])
+        new_qdd = np.concatenate([head[3], command.qdd[take]])
+        if new_t.size > self.limits.max_points:
+            raise TrajectoryError(
+                f'points: the buffer would hold {new_t.size} points, allowed at most '
+                f'{self.limits.max_points}')
+        first_new = max(head[0].size - 1, 0)
+        self._check_segments(new_t, new_q, new_qd, new_qdd, first_new)
+        self._t, self._q, self._qd, self._qdd = new_t, new_q, new_qd, new_qdd
+        self._commanded = True
+        self._update_stop()
+
+    def _check_segments(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                        first: int) -> None:
+        """Reject segments from ``first`` on whose interpolated rate or acceleration is too big."""
+        if t.size - first < 2:
+            return
+        i = np.repeat(np.arange(first, t.size - 1), self.CHECK_SAMPLES)
+        frac = np.tile(np.linspace(0.0, 1.0, self.CHECK_SAMPLES), t.size - 1 - first)
+        h = t[i + 1] - t[i]
+        ts = t[i] + frac * h
+        _, rate, accel = quintic_hermite(ts, t[i], h, q[i], qd[i], qdd[i], q[i + 1], qd[i + 1],
+                                         qdd[i + 1])
+        for field, arr, bound in (('velocities', rate, self.limits.max_rate_rad_s),
+                                  ('accelerations', accel, self.limits.max_accel_rad_s2)):
+            peak = np.abs(arr).max(axis=1)
+            if not np.all(peak <= bound):
+                j = int(np.argmax(~(peak <= bound)))
+                raise TrajectoryError(
+                    f'points: interpolating from t={t[i[j]]:.6f} s to t={t[i[j] + 1]:.6f} s '
+                    f'needs {field} of {peak[j]:.3g}, outside the allowed range '
+                    f'[{-bound:g}, {bound:g}] (points too close to each other or to the current '
+                    f'state)')
+
+    def prune(self, now_s: float) -> None:
+        """Drop knots that lie before the segment containing ``now_s``."""
+        start = int(np.searchsorted(self._t, now_s, side='right')) - 1
+        if start > 0:
+            start = min(start, self._t.size - 1)
+            self._t = self._t[start:]
+            self._q = self._q[start:]
+            self._qd = self._qd[start:]
+            self._qdd = self._qdd[start:]

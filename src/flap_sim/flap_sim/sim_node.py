@@ -1,0 +1,478 @@
+"""The ``sim`` node: flies the simulator in ROS time and evaluates gaits headless.
+
+Interface (all names relative, so ``-r __ns:=/sim1`` isolates an instance; ``/clock`` is
+global by convention: remap it, e.g. ``-r /clock:=/sim1/clock``, or set ``publish_clock``
+false when several instances share a domain):
+
+* publishes ``/clock`` (rosgraph_msgs/Clock), ``odom`` (nav_msgs/Odometry), ``joint_states``
+  (sensor_msgs/JointState, six joints), ``flight_state`` (flap_msgs/FlightState), at rates in
+  sim time; nothing at all when ``publish_state`` is false (pure evaluator: no background flight);
+* subscribes ``joint_command`` (trajectory_msgs/JointTrajectory, see core/trajectory.py) and
+  ``wing_kinematics`` (flap_msgs/WingKinematics: fly the analytic gait, evaluated at the sim time
+  since the last reset, until the next joint_command);
+* services ``reset`` (flap_msgs/ResetSimulation), ``pause`` (std_srvs/SetBool), ``step``
+  (flap_msgs/StepSimulation, only while paused, ignores lockstep coverage);
+* action ``evaluate`` (flap_msgs/EvaluateKinematics) via ``evaluate_batch`` in chunks.
+
+Timing (``mode``): ``realtime`` paces sim time at ``real_time_factor`` x wall time; ``fast``
+steps as fast as possible in chunks; ``lockstep`` steps only while the received commands cover
+the next step (always, when flying wing_kinematics). A guard trip (diverging flight) publishes
+FlightState INVALID with the reason; the node then stops advancing until ``reset``.
+The node spins in a MultiThreadedExecutor with three mutually exclusive callback groups: the
+flight timer, commands/services/parameters (the default group) and the evaluate action; a lock
+serialises access to the sim state between the first two (a timer tick lasts <= 50 ms), and
+the action touches no sim state, so an evaluation never stops the flight or the services.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+import rclpy
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool
+from trajectory_msgs.msg import JointTrajectory
+
+from flap_msgs.action import EvaluateKinematics
+from flap_msgs.msg import EvaluationResult as ResultMsg
+from flap_msgs.msg import FlightState, WingKinematics
+from flap_msgs.srv import ResetSimulation, StepSimulation
+from flap_sim import convert
+from flap_sim.core.aircraft import load_aircraft
+from flap_sim.core.evaluation import INVALID_BASE
+from flap_sim.core.kinematics import joint_angles
+from flap_sim.core.protocol import STATUS_INVALID, EvaluationProtocol, EvaluationResult
+from flap_sim.core.sim_config import (
+    DESCRIPTIONS,
+    FIELD_NAMES,
+    INTEGER_FIELDS,
+    RANGES,
+    READ_ONLY,
+    SimConfig,
+)
+from flap_sim.core.simulator import Simulator, Snapshot
+from flap_sim.core.trajectory import (
+    TrajectoryBuffer,
+    TrajectoryError,
+    TrajectoryLimits,
+    covered_steps,
+)
+
+TICK_WALL_BUDGET_S = 0.05
+SERVICE_QOS = QoSProfile(depth=100)
+MAX_STEP_SERVICE_STEPS = 1_000_000
+
+
+def _locked(method: Callable[..., Any]) -> Callable[..., Any]:
+    """Run a callback holding the node's sim-state lock (a flight tick yields to it)."""
+    @functools.wraps(method)
+    def wrapper(self: SimNode, *args: Any) -> Any:
+        with self.demand_lock:
+            self.demand += 1
+        try:
+            with self.lock:
+                return method(self, *args)
+        finally:
+            with self.demand_lock:
+                self.demand -= 1
+    return wrapper
+
+
+def _descriptor(name: str) -> ParameterDescriptor:
+    desc = ParameterDescriptor(description=DESCRIPTIONS[name], read_only=name in READ_ONLY)
+    if name in RANGES:
+        lo, hi = RANGES[name]
+        if name in INTEGER_FIELDS:
+            desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+        else:
+            desc.floating_point_range = [FloatingPointRange(
+                from_value=float(lo), to_value=float(hi), step=0.0)]
+    return desc
+
+
+class SimNode(Node):
+    """Thin ROS shell around ``Simulator``, ``TrajectoryBuffer`` and ``evaluate_batch``."""
+
+    def __init__(self) -> None:
+        super().__init__('sim')
+        self.lock = threading.RLock()  # sim state: flight timer vs. commands/services/params
+        self.demand_lock = threading.Lock()
+        self.demand = 0  # callbacks waiting for the lock: a flight tick ends early for them
+        self.config = self._declare_parameters()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        cfg = self.config
+        self.aircraft = load_aircraft(cfg.aircraft_file or None)
+        self.sim = Simulator(self.aircraft, EvaluationProtocol(
+            dt_s=cfg.dt_s, initial_speed_mps=cfg.initial_speed_mps))
+        self.buffer = TrajectoryBuffer(self._limits(cfg), cfg.stop_time_s)
+        self.genes: np.ndarray | None = None
+        self.paused = False
+        self.invalid_reported = False
+        self._anchor()
+        self.pub_clock = self.pub_odom = self.pub_joints = self.pub_state = None
+        if cfg.publish_state:
+            self.pub_clock = self.create_publisher(Clock, '/clock', 10)
+            self.pub_odom = self.create_publisher(Odometry, 'odom', 10)
+            self.pub_joints = self.create_publisher(JointState, 'joint_states', 10)
+            self.pub_state = self.create_publisher(FlightState, 'flight_state', 100)
+        self.create_subscription(JointTrajectory, 'joint_command', self.joint_command_callback,
+                                 100)
+        self.create_subscription(WingKinematics, 'wing_kinematics',
+                                 self.wing_kinematics_callback, 10)
+        self.create_service(ResetSimulation, 'reset', self.reset_callback, qos_profile=SERVICE_QOS)
+        self.create_service(SetBool, 'pause', self.pause_callback, qos_profile=SERVICE_QOS)
+        self.create_service(StepSimulation, 'step', self.step_callback, qos_profile=SERVICE_QOS)
+        self.action_group = MutuallyExclusiveCallbackGroup()
+        self.action_server = ActionServer(
+            self, EvaluateKinematics, 'evaluate', self.execute_callback,
+            goal_callback=self.goal_callback, cancel_callback=self.cancel_callback,
+            callback_group=self.action_group, goal_service_qos_profile=SERVICE_QOS,
+            result_service_qos_profile=SERVICE_QOS, cancel_service_qos_profile=SERVICE_QOS)
+        self.timer_group = MutuallyExclusiveCallbackGroup()
+        self.timer = None
+        self._make_timer()
+        self.publish(force=True)
+        self.get_logger().info(
+            f'sim ready: mode {cfg.mode}, dt {cfg.dt_s:g} s, publish_state {cfg.publish_state}')
+
+    # --- parameters -------------------------------------------------------------------------
+
+    def _declare_parameters(self) -> SimConfig:
+        defaults = SimConfig()
+        values: dict[str, Any] = {}
+        for name in FIELD_NAMES:
+            default = getattr(defaults, name)
+            try:
+                param = self.declare_parameter(name, default, _descriptor(name))
+            except Exception as err:  # rclpy raises its own types for range/type errors
+                raise ValueError(f'parameter {name}: {err}') from err
+            values[name] = param.value
+        return SimConfig(**values)
+
+    @staticmethod
+    def _limits(cfg: SimConfig) -> TrajectoryLimits:
+        return TrajectoryLimits(
+            cfg.joint_lower_rad, cfg.joint_upper_rad, cfg.max_joint_rate_rad_s,
+            cfg.max_joint_accel_rad_s2, cfg.max_command_age_s, cfg.max_command_horizon_s,
+            cfg.max_trajectory_points)
+
+    @_locked
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        changes = {p.name: p.value for p in params if p.name in FIELD_NAMES}
+        try:
+            candidate = replace(self.config, **changes)
+        except (ValueError, TypeError) as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        old = self.config
+        self.config = candidate
+        self.buffer.limits = self._limits(candidate)
+        self.buffer.stop_time_s = candidate.stop_time_s
+        if (candidate.mode, candidate.update_rate_hz) != (old.mode, old.update_rate_hz):
+            self._make_timer()
+        self._anchor()
+        return SetParametersResult(successful=True)
+
+    # --- timing -----------------------------------------------------------------------------
+
+    def _make_timer(self) -> None:
+        if self.timer is not None:
+            self.destroy_timer(self.timer)
+            self.timer = None
+        if not self.config.publish_state:
+            return
+        period = 1.0 / self.config.update_rate_hz if self.config.mode == 'realtime' else 1e-3
+        self.timer = self.create_timer(period, self.timer_callback,
+                                       callback_group=self.timer_group)
+
+    def _anchor(self) -> None:
+        self.anchor_wall = time.perf_counter()
+        self.anchor_sim = self.sim.t_s
+
+    def timer_callback(self) -> None:
+        """Advance the flight by as many steps as the timing mode allows now."""
+        with self.lock:
+            try:
+                self._tick()
+            except Exception:
+                if self.context.ok():
+                    raise  # else: shutting down (SIGINT) while publishing
+
+    def _tick(self) -> None:
+        cfg = self.config
+        if self.paused or self.sim.status == STATUS_INVALID:
+            self._anchor()
+            return
+        if cfg.mode == 'realtime':
+            target = self.anchor_sim + cfg.real_time_factor * (time.perf_counter()
+                                                               - self.anchor_wall)
+            n = math.floor((target - self.sim.t_s) / cfg.dt_s + 1e-9)
+            if n > cfg.max_steps_per_update:
+                self.get_logger().warn(
+                    f'cannot keep real_time_factor {cfg.real_time_factor:g}: '
+                    f'{n} steps behind', throttle_duration_sec=max(cfg.warn_throttle_s, 1.0))
+                n = cfg.max_steps_per_update
+                self._anchor()
+        elif cfg.mode == 'lockstep' and self.genes is None:
+            n = self.buffer_steps(cfg.fast_chunk_steps)
+        else:
+            n = cfg.fast_chunk_steps
+        if n > 0:  # realtime: steps left undone are caught up next tick (capped above)
+            self.advance(n, TICK_WALL_BUDGET_S)
+
+    def buffer_steps(self, max_steps: int) -> int:
+        """Steps the received commands cover from now (lockstep)."""
+        return covered_steps(self.buffer.covered_until_s, self.sim.t_s, self.config.dt_s,
+                             max_steps)
+
+    def advance(self, n: int, wall_budget_s: float = math.inf) -> int:
+        """Step up to ``n`` times (publishing on schedule); return the steps done."""
+        cfg = self.config
+        start = time.perf_counter()
+        if self.genes is None:
+            t = self.sim.t_s + cfg.dt_s * np.arange(n)
+            q, qd, qdd = self.buffer.sample(t)
+        done = 0
+        for k in range(n):
+            if self.sim.status == STATUS_INVALID:
+                break
+            if self.genes is None:
+                self.sim.step(q[k], qd[k], qdd[k])
+            else:
+                self.sim.step_kinematics(self.genes)
+            done += 1
+            self.publish()
+            if time.perf_counter() - start > wall_budget_s or (
+                    self.demand and math.isfinite(wall_budget_s)):
+                break
+        if self.genes is None:
+            self.buffer.prune(self.sim.t_s)
+        if self.sim.status == STATUS_INVALID and not self.invalid_reported:
+            self.invalid_reported = True
+            self.publish(force=True)
+            self.get_logger().error(
+                f'flight invalid: {self.sim.snapshot().reason}; waiting for reset')
+        return done
+
+    def publish(self, force: bool = False) -> None:
+        """Publish clock and state when their sim-time period is due (or ``force``)."""
+        if self.pub_state is None:
+            return
+        cfg, steps = self.config, self.sim.steps
+        if cfg.publish_clock and (force or steps % cfg.clock_every_steps == 0):
+            self.pub_clock.publish(convert.clock_msg(self.sim.t_s))
+        if force or steps % cfg.state_every_steps == 0:
+            snap = self.snapshot()
+            self.pub_state.publish(convert.flight_state_msg(snap, cfg.frame_id))
+            self.pub_odom.publish(convert.odometry_msg(snap, cfg.frame_id, cfg.child_frame_id))
+            self.pub_joints.publish(convert.joint_state_msg(snap))
+
+    def snapshot(self) -> Snapshot:
+        """The simulator's snapshot with the joints of the active command at its time."""
+        snap = self.sim.snapshot()
+        if self.genes is not None:
+            q, qd, _ = joint_angles(self.genes, snap.t_s)
+        else:
+            qs, qds, _ = self.buffer.sample(snap.t_s)
+            q, qd = qs[0], qds[0]
+        return replace(snap, joint_q_rad=tuple(float(v) for v in q),
+                       joint_qd_radps=tuple(float(v) for v in qd))
+
+    # --- commands ---------------------------------------------------------------------------
+
+    def _reject(self, what: str, err: Exception) -> None:
+        self.get_logger().warn(f'{what} rejected: {err}',
+                               throttle_duration_sec=self.config.warn_throttle_s)
+
+    @_locked
+    def joint_command_callback(self, msg: JointTrajectory) -> None:
+        """Validate and splice a joint trajectory; switches to trajectory mode."""
+        now = self.sim.t_s
+        try:
+            cmd = convert.joint_command_from_msg(msg, now, self.buffer.limits)
+            if self.genes is not None:  # continue from the gait's current joint motion
+                self.buffer.reset(now, *joint_angles(self.genes, now))
+            self.buffer.insert(cmd, now)
+        except (TrajectoryError, ValueError) as err:
+            self._reject('joint_command', err)
+            return
+        self.genes = None
+
+    def wing_kinematics_callback(self, msg: WingKinematics) -> None:
+        """Fly the analytic gait (checked against the design box)."""
+        try:
+            genes = convert.checked_genes(msg)
+        except ValueError as err:
+            self._reject('wing_kinematics', err)
+            return
+        self._set_genes(genes)
+
+    @_locked
+    def _set_genes(self, genes: np.ndarray) -> None:
+        self.genes = genes
+
+    # --- services ---------------------------------------------------------------------------
+
+    @_locked
+    def reset_callback(self, request: ResetSimulation.Request, response: ResetSimulation.Response
+                       ) -> ResetSimulation.Response:
+        """Back to the initial condition at t = 0 (optionally another initial speed)."""
+        speed = request.initial_speed if request.initial_speed != 0.0 else (
+            self.config.initial_speed_mps)
+        if not (math.isfinite(speed) and 3.0 <= speed <= 40.0):
+            response.success = False
+            response.message = f'initial_speed={speed!r} outside the allowed range [3, 40] m/s'
+            return response
+        self.sim.reset(float(speed))
+        self.buffer.reset(0.0)
+        self.invalid_reported = False
+        self._anchor()
+        self.publish(force=True)
+        response.success = True
+        response.message = f'reset at {speed:g} m/s'
+        return response
+
+    @_locked
+    def pause_callback(self, request: SetBool.Request, response: SetBool.Response
+                       ) -> SetBool.Response:
+        """Pause (true) or resume (false) the flight."""
+        self.paused = bool(request.data)
+        self._anchor()
+        response.success = True
+        response.message = 'paused' if self.paused else 'running'
+        return response
+
+    @_locked
+    def step_callback(self, request: StepSimulation.Request, response: StepSimulation.Response
+                      ) -> StepSimulation.Response:
+        """Advance a paused flight by ``steps`` steps."""
+        if not self.paused:
+            response.success, response.message = False, 'not paused: call pause first'
+        elif request.steps > MAX_STEP_SERVICE_STEPS:
+            response.success = False
+            response.message = f'steps={request.steps} outside [0, {MAX_STEP_SERVICE_STEPS}]'
+        elif self.sim.status == STATUS_INVALID:
+            response.success = False
+            response.message = f'flight invalid ({self.sim.snapshot().reason}): call reset'
+        else:
+            done = self.advance(int(request.steps))
+            response.success = done == request.steps
+            response.message = f'{done} steps' + ('' if response.success else
+                                                  f': {self.sim.snapshot().reason}')
+        response.sim_time = self.sim.t_s
+        return response
+
+    # --- evaluation action ------------------------------------------------------------------
+
+    def goal_callback(self, goal: EvaluateKinematics.Goal) -> GoalResponse:
+        """Reject goals larger than ``max_individuals``; everything else is checked later."""
+        n = len(goal.individuals)
+        if n > self.config.max_individuals:
+            self.get_logger().warn(
+                f'evaluate goal rejected: {n} individuals, allowed at most '
+                f'{self.config.max_individuals}',
+                throttle_duration_sec=self.config.warn_throttle_s)
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def cancel_callback(self, goal_handle: Any) -> CancelResponse:
+        """Cancelling is always possible (between chunks)."""
+        return CancelResponse.ACCEPT
+
+    def execute_callback(self, goal_handle: Any) -> EvaluateKinematics.Result:
+        """Evaluate the goal's individuals in chunks, with feedback, cancel and a timeout."""
+        cfg = self.config
+        goal = goal_handle.request
+        n = len(goal.individuals)
+        result = EvaluateKinematics.Result()
+        try:
+            protocol = convert.protocol_from_msg(goal.protocol)
+            genes = np.array([convert.checked_genes(k, f'individuals[{i}]')
+                              for i, k in enumerate(goal.individuals)]).reshape(-1, 8)
+        except ValueError as err:
+            self._reject('evaluate goal', err)
+            result.results = [_failed(f'goal aborted: {err}') for _ in range(n)]
+            goal_handle.abort()
+            return result
+        from flap_sim.core.batch import evaluate_batch  # numba: loaded on the first goal
+
+        start = time.perf_counter()
+        threads = None if cfg.evaluation_threads == 0 else cfg.evaluation_threads
+        done: list[EvaluationResult] = []
+        feedback = EvaluateKinematics.Feedback(done=0, total=n)
+        while len(done) < n:
+            if goal_handle.is_cancel_requested:
+                result.results = _finish(done, n, 'not evaluated: goal canceled')
+                goal_handle.canceled()
+                return result
+            if time.perf_counter() - start > cfg.evaluation_timeout_s:
+                self.get_logger().warn(f'evaluate goal timed out after {len(done)}/{n}')
+                result.results = _finish(
+                    done, n, f'not evaluated: evaluation_timeout_s={cfg.evaluation_timeout_s:g} '
+                    'exceeded')
+                goal_handle.abort()
+                return result
+            chunk = genes[len(done):len(done) + cfg.evaluation_chunk]
+            done.extend(evaluate_batch(chunk, protocol, self.aircraft, threads))
+            feedback.done = len(done)
+            goal_handle.publish_feedback(feedback)
+        result.results = _finish(done, n, '')
+        goal_handle.succeed()
+        return result
+
+
+def _failed(reason: str) -> ResultMsg:
+    return ResultMsg(status=ResultMsg.STATUS_INVALID, reason=reason,
+                     violation=INVALID_BASE + 1000.0)
+
+
+def _finish(done: list[EvaluationResult], n: int, reason: str) -> list[ResultMsg]:
+    return [convert.result_to_msg(r) for r in done] + [_failed(reason) for _ in
+                                                       range(n - len(done))]
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node (exit code 2 on invalid parameters), as ``flap_sim.ros_util.run_node``
+    does, but spinning a MultiThreadedExecutor so the evaluate action starves nothing."""
+    rclpy.init(args=args)
+    node: SimNode | None = None
+    executor = MultiThreadedExecutor(num_threads=3)
+    try:
+        node = SimNode()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as err:
+        rclpy.logging.get_logger('flap').fatal(str(err))
+        return 2
+    finally:
+        executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
