@@ -58,4 +58,12 @@ if [ "$(cat "$VENV/.flap-packages" 2>/dev/null)" != "$s" ]; then
     || { tail -n 20 build/pip-editable.log; say "editable install failed"; exit 1; }
   echo "$s" > "$VENV/.flap-packages"
 fi
+# numba compiles the simulator kernels into its on-disk cache (__pycache__ beside the sources);
+# do it once here, after a core change, rather than in several node processes at once.
+s=$(stamp src/flap_sim/flap_sim/core/*.py)
+if [ "$(cat "$VENV/.flap-kernels" 2>/dev/null)" != "$s" ]; then
+  say 'compiling the simulator kernels (numba; a few minutes the first time, then cached)'
+  "$VENV/bin/python" -m flap_sim.core.warmup
+  echo "$s" > "$VENV/.flap-kernels"
+fi
 say "ready ($VENV)"

@@ -35,7 +35,6 @@ from dataclasses import replace
 from typing import Any
 
 import numpy as np
-import rclpy
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -45,7 +44,7 @@ from rcl_interfaces.msg import (
 )
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
@@ -78,6 +77,7 @@ from flap_sim.core.trajectory import (
     TrajectoryLimits,
     covered_steps,
 )
+from flap_sim.ros_util import run_node
 
 TICK_WALL_BUDGET_S = 0.05
 SERVICE_QOS = QoSProfile(depth=100)
@@ -452,26 +452,8 @@ def _finish(done: list[EvaluationResult], n: int, reason: str) -> list[ResultMsg
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the node (exit code 2 on invalid parameters), as ``flap_sim.ros_util.run_node``
-    does, but spinning a MultiThreadedExecutor so the evaluate action starves nothing."""
-    rclpy.init(args=args)
-    node: SimNode | None = None
-    executor = MultiThreadedExecutor(num_threads=3)
-    try:
-        node = SimNode()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as err:
-        rclpy.logging.get_logger('flap').fatal(str(err))
-        return 2
-    finally:
-        executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    """Run the node; a MultiThreadedExecutor so that the evaluate action starves nothing."""
+    return run_node(SimNode, args, lambda: MultiThreadedExecutor(num_threads=3))
 
 
 if __name__ == '__main__':

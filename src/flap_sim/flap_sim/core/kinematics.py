@@ -92,7 +92,7 @@ def check_genes_in_box(genes: np.ndarray, tolerance: float = 1e-12) -> None:
     for i, name in enumerate(GENE_NAMES):
         v, lo, hi = values[i], DESIGN_LOWER[i], DESIGN_UPPER[i]
         if not math.isfinite(v) or v < lo - tolerance or v > hi + tolerance:
-            raise ValueError(f'{name}={v!r} outside the allowed range [{lo:.6g}, {hi:.6g}]')
+            raise ValueError(f'{name}={float(v)!r} outside the allowed range [{lo:.6g}, {hi:.6g}]')
 
 
 def joint_angles(genes: np.ndarray, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
