@@ -10,6 +10,11 @@ twist trigonometry is done once per panel, the mirrored wing is never computed (
 
 It uses libm's atan2/exp/sin/cos exactly as the reference does. ``batch.py`` runs it when a
 trajectory is recorded; the population-lane kernel (``lanes.py``) shares its buffer layouts.
+
+The step-by-step ``Simulator`` runs the same functions through ``sim_fly_streamed`` (joints given
+at each step's start, acceleration held over the step) and ``sim_fly_gait`` (the sinusoidal gait):
+both fill the stage kinematics with ``_joint_kinematics`` (the gait via ``_kinematics``) and share
+one RK4 step (``_sim_rk4``); state and work buffers live in arrays the caller owns.
 """
 
 from __future__ import annotations
@@ -92,12 +97,26 @@ def _cross(ax, ay, az, bx, by, bz):  # noqa: ANN001, ANN202
 
 @numba.njit(cache=True)
 def _kinematics(genes, t, cst, pt_s, pt_xi, pt_m, pt_panel, kin):  # noqa: ANN001, ANN202
-    """Fill ``kin`` with every joint-only quantity at time ``t``."""
+    """Fill ``kin`` with every joint-only quantity of the sinusoidal gait ``genes`` at ``t``."""
     two_pi = 2.0 * math.pi
     w = two_pi / genes[1]
     arg = w * t
     phi, phid, phidd = genes[0] * math.sin(arg), genes[0] * w * math.cos(arg), \
         -genes[0] * w * w * math.sin(arg)
+    arg_i = w * t + two_pi * genes[4]
+    arg_e = w * t + two_pi * genes[7]
+    _joint_kinematics(phi, phid, phidd,
+                      genes[2] + genes[3] * math.sin(arg_i), genes[3] * w * math.cos(arg_i),
+                      -genes[3] * w * w * math.sin(arg_i),
+                      genes[5] + genes[6] * math.sin(arg_e), genes[6] * w * math.cos(arg_e),
+                      -genes[6] * w * w * math.sin(arg_e),
+                      cst, pt_s, pt_xi, pt_m, pt_panel, kin)
+
+
+@numba.njit(cache=True)
+def _joint_kinematics(phi, phid, phidd, tw_i, twd_i, twdd_i, tw_e, twd_e, twdd_e,  # noqa: ANN001, ANN202, E501
+                      cst, pt_s, pt_xi, pt_m, pt_panel, kin):
+    """Fill ``kin`` with every joint-only quantity of the joints (DI, TWi, TWe) q, qd, qdd."""
     cp, sp = math.cos(phi), math.sin(phi)
     esy, esz = cp, sp
     esdy, esdz = -phid * sp, phid * cp  # e_s_dot (x component 0)
@@ -107,10 +126,7 @@ def _kinematics(genes, t, cst, pt_s, pt_xi, pt_m, pt_panel, kin):  # noqa: ANN00
     half_c = 0.5 * cst[C_CHORD]
     for k in range(2):
         b = k * P_SIZE
-        arg_k = w * t + two_pi * genes[4 + 3 * k]
-        tw = genes[2 + 3 * k] + genes[3 + 3 * k] * math.sin(arg_k)
-        twd = genes[3 + 3 * k] * w * math.cos(arg_k)
-        twdd = -genes[3 + 3 * k] * w * w * math.sin(arg_k)
+        tw, twd, twdd = (tw_i, twd_i, twdd_i) if k == 0 else (tw_e, twd_e, twdd_e)
         ct, st = math.cos(tw), math.sin(tw)
         cx, cy, cz = ct, -st * sp, st * cp
         nx, ny, nz = -st, -ct * sp, ct * cp
@@ -396,3 +412,149 @@ def model_arrays(params: ModelParams) -> tuple:
             geo.strip_width_m.astype(np.float64), geo.strip_panel.astype(np.int64), n_in,
             params.point_span_m.astype(np.float64), params.point_offset_m.astype(np.float64),
             params.point_mass_kg.astype(np.float64), params.point_panel.astype(np.int64))
+
+
+# --- step-by-step simulator (``simulator.py``): one flight, state and buffers owned by the caller
+# model vector: the C_* constants, dt and the guards, then the strip and mass-point arrays
+M_DT, M_MAX_PITCH, M_MIN_SPEED, M_MAX_SPEED = range(N_CONST, N_CONST + 4)
+M_ARRAYS = N_CONST + 4
+# work rows: state, state at the last step's start, trial state, RK4 slopes, body accelerations,
+# the three stage kinematics, strip forces, joints at the last step's start (q, qd, qdd: 9) and
+# the last step's start time (W_T0[0], NaN before the first step)
+(W_Y, W_Y0, W_YT, W_K1, W_K2, W_K3, W_K4, W_ACC, W_KA, W_KB, W_KC, W_FC, W_FN, W_J,
+ W_T0) = range(15)
+W_ROWS = 15
+
+
+def sim_arrays(params: ModelParams, dt_s: float, max_pitch_rad: float, min_speed_mps: float,
+               max_speed_mps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(model, imodel, work) of the simulator kernels: float model, int model, work buffers."""
+    cst, st_s, st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel = model_arrays(params)
+    head = np.array([dt_s, max_pitch_rad, min_speed_mps, max_speed_mps])
+    model = np.concatenate((cst, head, st_s, st_w, pt_s, pt_xi, pt_m))
+    imodel = np.concatenate((np.array([st_s.size, n_in, pt_s.size], dtype=np.int64), st_panel,
+                             pt_panel)).astype(np.int64)
+    work = np.zeros((W_ROWS, max(K_SIZE, st_s.size, 9)))
+    work[W_T0, 0] = math.nan
+    return model, imodel, work
+
+
+@numba.njit(cache=True)
+def _unpack(model, imodel):  # noqa: ANN001, ANN202
+    n_st, n_in, n_pt = imodel[0], imodel[1], imodel[2]
+    o = M_ARRAYS
+    return (model[:N_CONST], model[o:o + n_st], model[o + n_st:o + 2 * n_st],
+            imodel[3:3 + n_st], n_in, model[o + 2 * n_st:o + 2 * n_st + n_pt],
+            model[o + 2 * n_st + n_pt:o + 2 * n_st + 2 * n_pt],
+            model[o + 2 * n_st + 2 * n_pt:o + 2 * n_st + 3 * n_pt],
+            imodel[3 + n_st:3 + n_st + n_pt])
+
+
+@numba.njit(cache=True)
+def _held_kinematics(j, tau, cst, pt_s, pt_xi, pt_m, pt_panel, kin):  # noqa: ANN001, ANN202
+    """``kin`` for joints j = (q, qd, qdd) at a step's start, acceleration held for ``tau``."""
+    _joint_kinematics(j[0] + j[3] * tau + 0.5 * j[6] * tau * tau, j[3] + j[6] * tau, j[6],
+                      j[1] + j[4] * tau + 0.5 * j[7] * tau * tau, j[4] + j[7] * tau, j[7],
+                      j[2] + j[5] * tau + 0.5 * j[8] * tau * tau, j[5] + j[8] * tau, j[8],
+                      cst, pt_s, pt_xi, pt_m, pt_panel, kin)
+
+
+@numba.njit(cache=True)
+def _sim_rk4(work, model, imodel):  # noqa: ANN001, ANN202
+    """RK4 step of work[W_Y] over the stage kinematics W_KA/KB/KC; (ppos, pnet, reason).
+
+    The state advances only when no guard trips; W_Y0 keeps the state at the step's start.
+    """
+    cst, st_s, st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel = _unpack(model, imodel)
+    y, y0, yt, acc = work[W_Y], work[W_Y0], work[W_YT], work[W_ACC]
+    k1, k2, k3, k4 = work[W_K1], work[W_K2], work[W_K3], work[W_K4]
+    kin_a, kin_b, kin_c, fc, fn = work[W_KA], work[W_KB], work[W_KC], work[W_FC], work[W_FN]
+    dt = model[M_DT]
+    half = 0.5 * dt
+    sixth = dt / 6.0
+    _derivatives(y, kin_a, cst, st_s, st_w, st_panel, n_in, k1, acc, fc, fn)
+    ppos, pnet = _joint_power(y, kin_a, cst, st_s, st_panel, pt_s, pt_xi, pt_m, pt_panel, acc,
+                              fc, fn)
+    for m in range(6):
+        yt[m] = y[m] + half * k1[m]
+    _derivatives(yt, kin_b, cst, st_s, st_w, st_panel, n_in, k2, acc, fc, fn)
+    for m in range(6):
+        yt[m] = y[m] + half * k2[m]
+    _derivatives(yt, kin_b, cst, st_s, st_w, st_panel, n_in, k3, acc, fc, fn)
+    for m in range(6):
+        yt[m] = y[m] + dt * k3[m]
+    _derivatives(yt, kin_c, cst, st_s, st_w, st_panel, n_in, k4, acc, fc, fn)
+    for m in range(6):
+        yt[m] = y[m] + sixth * (k1[m] + 2.0 * k2[m] + 2.0 * k3[m] + k4[m])
+    reason = _guard(yt[0], yt[1], yt[2], yt[3], yt[4], yt[5], model[M_MAX_PITCH],
+                    model[M_MIN_SPEED], model[M_MAX_SPEED])
+    for m in range(6):
+        y0[m] = y[m]
+        if reason == REASON_NONE:
+            y[m] = yt[m]
+    return ppos, pnet, reason
+
+
+@numba.njit(cache=True)
+def sim_fly_streamed(work, model, imodel, steps0, q, qd, qdd, out, energy):  # noqa: ANN001, ANN202, E501
+    """Fly the rows of q, qd, qdd (n, 3: values at each step's start) from step ``steps0``.
+
+    Stops after a guard trips. Returns (steps advanced, positive and net power of the last step
+    tried, its guard reason, energy used); row k of ``out`` (if it has one) gets step k's
+    (positive power, net power, energy used).
+    """
+    cst, st_s, st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel = _unpack(model, imodel)
+    dt = model[M_DT]
+    j = work[W_J]
+    ppos = pnet = 0.0
+    reason = REASON_NONE
+    done = 0
+    for k in range(q.shape[0]):
+        t0 = (steps0 + k) * dt
+        for m in range(3):
+            j[m], j[3 + m], j[6 + m] = q[k, m], qd[k, m], qdd[k, m]
+        work[W_T0, 0] = t0
+        _held_kinematics(j, t0 - t0, cst, pt_s, pt_xi, pt_m, pt_panel, work[W_KA])
+        _held_kinematics(j, (t0 + 0.5 * dt) - t0, cst, pt_s, pt_xi, pt_m, pt_panel, work[W_KB])
+        _held_kinematics(j, (t0 + dt) - t0, cst, pt_s, pt_xi, pt_m, pt_panel, work[W_KC])
+        ppos, pnet, reason = _sim_rk4(work, model, imodel)
+        energy += ppos * dt
+        if k < out.shape[0]:
+            out[k, 0], out[k, 1], out[k, 2] = ppos, pnet, energy
+        if reason != REASON_NONE:
+            break
+        done += 1
+    return done, ppos, pnet, reason, energy
+
+
+@numba.njit(cache=True)
+def sim_fly_gait(work, model, imodel, steps0, genes, n, out, energy):  # noqa: ANN001, ANN202
+    """Fly ``n`` steps of the gait ``genes`` from step ``steps0``; as ``sim_fly_streamed``."""
+    cst, st_s, st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel = _unpack(model, imodel)
+    dt = model[M_DT]
+    j = work[W_J]
+    two_pi = 2.0 * math.pi
+    w = two_pi / genes[1]
+    ppos = pnet = 0.0
+    reason = REASON_NONE
+    done = 0
+    for k in range(n):
+        t0 = (steps0 + k) * dt
+        for m in range(3):  # joints at the step's start (for the snapshot), as joint_angles
+            arg = w * t0 + (0.0 if m == 0 else two_pi * genes[1 + 3 * m])
+            amp = genes[0] if m == 0 else genes[3 * m]
+            j[m] = (0.0 if m == 0 else genes[3 * m - 1]) + amp * math.sin(arg)
+            j[3 + m] = amp * w * math.cos(arg)
+            j[6 + m] = -amp * w * w * math.sin(arg)
+        work[W_T0, 0] = t0
+        _kinematics(genes, t0, cst, pt_s, pt_xi, pt_m, pt_panel, work[W_KA])
+        _kinematics(genes, t0 + 0.5 * dt, cst, pt_s, pt_xi, pt_m, pt_panel, work[W_KB])
+        _kinematics(genes, t0 + dt, cst, pt_s, pt_xi, pt_m, pt_panel, work[W_KC])
+        ppos, pnet, reason = _sim_rk4(work, model, imodel)
+        energy += ppos * dt
+        if k < out.shape[0]:
+            out[k, 0], out[k, 1], out[k, 2] = ppos, pnet, energy
+        if reason != REASON_NONE:
+            break
+        done += 1
+    return done, ppos, pnet, reason, energy
