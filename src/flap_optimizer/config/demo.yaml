@@ -1,8 +1,10 @@
-# A demonstration of the full pipeline in a few minutes on 2 cores, with the real 60 s
-# protocol: 1 run of each experiment, population 40, 20 generations = 1600 evaluations.
+# A demonstration of the full pipeline in about five minutes of optimization on 2 cores, with the
+# real 60 s protocol: 1 run of each experiment, population 96, 50 generations = 9600 evaluations
+# (the paper: 6 runs of 500 x 1000). The seeded start (Latin hypercube + gaits near glide trim,
+# documented in flap_optimizer/core/seeding.py) gives the short search something that flies.
 algorithm:
-  population: 40
-  generations: 20
+  population: 96
+  generations: 50
   initial_population: seeded   # LHS + near-trim gaits: something feasible from the start
 runs:
   experiments: [max_speed, min_speed]
@@ -10,3 +12,4 @@ runs:
   master_seed: 20090615
 evaluation:
   backend: ros
+  chunk_size: 48               # the batch engine runs 16 gaits side by side: keep chunks large

@@ -144,3 +144,15 @@ def test_determinism_and_thread_independence():
     for x, y, z in zip(a, b, c, strict=True):
         assert (x.speed_mps, x.power_w, x.status) == (y.speed_mps, y.power_w, y.status)
         assert (x.speed_mps, x.power_w, x.status) == (z.speed_mps, z.power_w, z.status)
+
+
+def test_results_do_not_depend_on_batch_size_or_chunking():
+    """The ROS backend evaluates chunks; a gait must give the same bits in any chunk."""
+    genes = _random(20, 12)
+    protocol = EvaluationProtocol(duration_s=1.0, window_s=0.5)
+    whole = evaluate_batch(genes, protocol, threads=2)
+    for size in (1, 3, 7):
+        parts = [r for s in range(0, len(genes), size)
+                 for r in evaluate_batch(genes[s:s + size], protocol, threads=1)]
+        assert [(r.speed_mps, r.power_w, r.net_power_w, r.violation, r.status) for r in parts] == [
+            (r.speed_mps, r.power_w, r.net_power_w, r.violation, r.status) for r in whole]

@@ -35,7 +35,11 @@ from flap_sim.core.simulator import initial_alpha_rad
 KERNELS = ('lanes', 'scalar')
 
 
-#: Below this many active individuals the scalar kernel is used (idle lanes cost as busy ones).
+#: Fewest individuals per lane-kernel worker (idle lanes cost as much as busy ones). Small
+#: populations still run on the lane kernel: its result for a gait does not depend on which
+#: lane, worker or batch it runs in, so the same gait gives the same bits whatever the batch
+#: size or chunking (the ROS backend's chunks then match the local backend exactly); the
+#: scalar kernel agrees with it only to ~1e-16.
 MIN_LANE_POPULATION = LANES // 2
 
 
@@ -80,7 +84,7 @@ def fly_batch(genes: np.ndarray, protocol: EvaluationProtocol = DEFAULT_PROTOCOL
         numba.set_num_threads(max(1, min(int(threads), _max_threads())))
     try:
         order = np.flatnonzero(active).astype(np.int64)
-        if record_every > 0 or kernel == 'scalar' or order.size < MIN_LANE_POPULATION:
+        if record_every > 0 or kernel == 'scalar' or order.size == 0:
             fly_batch_scalar(  # type: ignore[call-arg]
                 g_safe, theta0, float(protocol.initial_speed_mps), n_steps, k_ws, protocol.dt_s,
                 guards, *arrays, active, raw, traj, int(record_every))

@@ -55,7 +55,7 @@ def fly_reference(genes: np.ndarray, protocol: EvaluationProtocol,
     state at the start of each recorded step with the power sampled there.
     """
     g = np.asarray(genes, dtype=np.float64).reshape(8)
-    sim = Simulator(aircraft, protocol)
+    sim = Simulator(aircraft, protocol, engine='reference')
     n_steps, k_ws = window_steps(protocol, float(g[1]))
     raw = np.zeros(RAW_SIZE)
     raw[RAW_TRIP_STEP] = -1.0

@@ -26,7 +26,7 @@ def warm_up() -> float:
     protocol = EvaluationProtocol(duration_s=0.2, window_s=0.1)
     genes = np.linspace(DESIGN_LOWER, DESIGN_UPPER, MIN_LANE_POPULATION + 2)
     evaluate_batch(genes, protocol, threads=1)
-    evaluate_batch(genes[:2], protocol, threads=1)
+    evaluate_batch(genes[:2], protocol, threads=1, kernel='scalar')
     sim = Simulator(protocol=protocol)
     sim.reset()
     sim.step_kinematics(genes[1])
