@@ -159,7 +159,8 @@ def _flight_section(lines: list[str], out: Path, root: Path) -> None:
             desired = float(row.get('desired_mps', 'nan'))
             paper = PAPER_SPEED_TABLE.get(desired)
             lines.append(
-                f"| {desired:g} | {_fmt(row.get('mean_mps'))} | {_fmt(row.get('abs_error_pct'), 1)}"
+                f"| {desired:g} | {_fmt(row.get('mean_mps'))} "
+                f"| {_fmt(row.get('abs_error_pct'), 1)}"
                 f" | {_fmt(row.get('altitude_change_m'))} "
                 f"| {paper[0] if paper else '–'} | {paper[1] if paper else '–'} |")
         lines.append('')

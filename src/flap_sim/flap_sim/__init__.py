@@ -1,1 +1,1 @@
-"""flap_sim: flapping-wing flight simulator (ROS-free core in ``flap_sim.core``, nodes beside it)."""
+"""flap_sim: flapping-wing flight simulator (ROS-free core in ``flap_sim.core``, nodes)."""

@@ -59,9 +59,9 @@ class LocalBackend:
         """Evaluate in-process; the instance column reads ``local``."""
         fn = self._evaluate_fn
         if fn is None:
-            from flap_sim.core import batch
+            from flap_sim.core.batch import evaluate_batch  # numba: imported on first use
 
-            fn = batch.evaluate_batch
+            fn = evaluate_batch
         genes = np.ascontiguousarray(genes, dtype=np.float64).reshape(-1, 8)
         results: Sequence[EvaluationResult] = fn(
             genes, protocol, aircraft=self.aircraft, threads=self.threads)
