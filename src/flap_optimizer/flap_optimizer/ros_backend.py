@@ -272,8 +272,11 @@ class Session:
         self.publisher.publish(generation_to_msg(record))
 
     def close(self) -> None:
-        """Stop spinning."""
+        """Stop spinning and join the spin thread (a thread still inside rclpy at interpreter
+        exit aborts the process: 'terminate called without an active exception')."""
         self.executor.shutdown(timeout_sec=2.0)
+        self.thread.join(timeout=5.0)
+        self.publisher.destroy()
 
 
 def run_session(node: Node, config: ExperimentConfig, out: Path, *, resume: bool,

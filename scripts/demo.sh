@@ -1,0 +1,84 @@
+#!/usr/bin/env bash
+# The main job, end to end through the ROS nodes: NSGA-II (both experiments, headless sim
+# instances), innovization analysis, constant-speed and in-flight-change flights through the
+# controller and simulator nodes (recorded to bags), then REPORT.md.
+#   scripts/demo.sh            demo scale   -> results/demo
+#   scripts/demo.sh --paper    the paper's full protocol -> results/paper (resumable: run again)
+# A stage is skipped when its output is up to date (its stamp matches the hash of its inputs).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+MODE=demo
+[ "${1:-}" = "--paper" ] && MODE=paper
+OUT=${FLAP_OUT:-results/$MODE}
+CONFIG=src/flap_optimizer/config/$MODE.yaml
+FLAP=.venv/bin/flap
+export ROS_AUTOMATIC_DISCOVERY_RANGE=${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
+export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(( (RANDOM % 101) + 1 ))}
+export ROS_LOG_DIR=${ROS_LOG_DIR:-$PWD/build/ros_log}
+export FASTRTPS_DEFAULT_PROFILES_FILE=${FASTRTPS_DEFAULT_PROFILES_FILE:-$PWD/src/flap_sim/config/fastdds_fast_discovery.xml}
+SPEEDS=8,10,11,13,15,20,25
+SCHEDULE=0:11,20:15,40:8,60:20,80:11
+mkdir -p "$OUT"
+start=$(date +%s)
+
+stamp() { cat "$@" 2>/dev/null | sha256sum | cut -c1-16; }
+fresh() { [ -f "$1/.stamp" ] && [ "$(cat "$1/.stamp")" = "$2" ]; }
+mark() { echo "$2" > "$1/.stamp"; }
+stage() { printf '\n=== [%s] %s (elapsed %ds)\n' "$MODE" "$*" "$(( $(date +%s) - start ))"; }
+
+cat > "$OUT/pipeline.json" <<JSON
+{"mode": "$MODE", "config": "$CONFIG", "speeds": "$SPEEDS", "schedule": "$SCHEDULE", "backend": "ros"}
+JSON
+
+# 1. optimization: resumable; `flap resume` continues an interrupted run directory
+s=$(stamp "$CONFIG")
+if fresh "$OUT/optimize" "$s"; then
+  stage "optimization up to date ($OUT/optimize)"
+else
+  stage "optimization: NSGA-II, both experiments, ros backend ($CONFIG)"
+  if [ -f "$OUT/optimize/experiment.json" ] && [ "$(cat "$OUT/optimize/.config" 2>/dev/null)" = "$s" ]; then
+    $FLAP resume "$OUT/optimize"
+  else
+    rm -rf "$OUT/optimize"; mkdir -p "$OUT/optimize"; echo "$s" > "$OUT/optimize/.config"
+    $FLAP optimize --config "$CONFIG" --out "$OUT/optimize" --backend ros
+  fi
+  mark "$OUT/optimize" "$s"
+fi
+
+# 2. innovization
+s=$(stamp "$OUT/optimize/.stamp")
+if fresh "$OUT/analysis" "$s" 2>/dev/null; then
+  stage "analysis up to date"
+else
+  stage "analysis: merged front, parameter models, model.yaml"
+  mkdir -p "$OUT/analysis"
+  $FLAP analyze "$OUT/optimize" --out "$OUT/analysis"
+  mark "$OUT/analysis" "$s"
+fi
+
+# 3. constant-speed flights through the nodes
+s=$(stamp "$OUT/analysis/.stamp" <(echo "$SPEEDS"))
+if fresh "$OUT/fly" "$s" 2>/dev/null; then
+  stage "constant-speed flights up to date"
+else
+  stage "flights at $SPEEDS m/s (sim + controller + recorder nodes)"
+  mkdir -p "$OUT/fly"
+  $FLAP fly --model "$OUT/analysis/model.yaml" --speeds "$SPEEDS" --out "$OUT/fly"
+  mark "$OUT/fly" "$s"
+fi
+
+# 4. in-flight changes
+s=$(stamp "$OUT/analysis/.stamp" <(echo "$SCHEDULE"))
+if fresh "$OUT/transitions" "$s" 2>/dev/null; then
+  stage "in-flight changes up to date"
+else
+  stage "in-flight speed changes $SCHEDULE"
+  mkdir -p "$OUT/transitions"
+  $FLAP fly --model "$OUT/analysis/model.yaml" --schedule "$SCHEDULE" --out "$OUT/transitions"
+  mark "$OUT/transitions" "$s"
+fi
+
+# 5. report
+stage "report"
+$FLAP report "$OUT"
+printf '\n%s pipeline finished in %ds: %s/REPORT.md\n' "$MODE" "$(( $(date +%s) - start ))" "$OUT"
