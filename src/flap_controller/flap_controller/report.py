@@ -86,10 +86,11 @@ def _optimization_section(lines: list[str], out: Path, root: Path) -> int:
         total += n
         timing = meta.get('timing', {}) if isinstance(meta.get('timing'), dict) else {}
         cfg = meta.get('config', {}) if isinstance(meta.get('config'), dict) else {}
+        algo = cfg.get('algorithm', {}) if isinstance(cfg.get('algorithm'), dict) else {}
         lines.append(
             f"| {meta.get('experiment', '?')} | {meta.get('run', '?')} | {meta.get('seed', '?')} "
-            f"| {meta.get('generations_done', cfg.get('generations', '?'))} "
-            f"| {cfg.get('population', '?')} | {n} "
+            f"| {meta.get('generations', algo.get('generations', '?'))} "
+            f"| {algo.get('population', '?')} | {n} "
             f"| {_fmt(timing.get('evaluation_s'))} | {_fmt(timing.get('algorithm_s'))} |")
     lines.append('')
     paper_total = PAPER_EVALUATIONS_PER_RUN * PAPER_RUNS
@@ -102,6 +103,16 @@ def _optimization_section(lines: list[str], out: Path, root: Path) -> int:
         _image(lines, out, run / 'hypervolume.png',
                f'Hypervolume per generation, {run.parent.name} {run.name}')
     return total
+
+
+def _model_domain(path: Path) -> tuple[float, float] | None:
+    try:
+        import yaml
+
+        lo, hi = yaml.safe_load(path.read_text())['speed_domain_mps']
+        return float(lo), float(hi)
+    except (OSError, KeyError, TypeError, ValueError, ImportError):
+        return None
 
 
 def _fmt(value: Any, digits: int = 2) -> str:
@@ -147,6 +158,13 @@ def _flight_section(lines: list[str], out: Path, root: Path) -> None:
     fly = root / 'fly'
     lines.append('## 3. Open-loop controller at constant desired speed (paper Fig. 3)')
     lines.append('')
+    domain = _model_domain(root / 'analysis' / 'model.yaml')
+    if domain:
+        lines.append(f'The speed model is valid over {domain[0]:.2f} – {domain[1]:.2f} m/s (the '
+                     'speed range of the merged front); the controller clamps a desired speed '
+                     'outside it to the nearest end, with a warning, so those rows measure the '
+                     'clamped gait.')
+        lines.append('')
     rows = _read_csv(fly / 'speed_table.csv')
     if not rows:
         lines.append('*No constant-speed flights found (`fly/speed_table.csv` missing).*')
