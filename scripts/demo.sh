@@ -56,6 +56,17 @@ else
   mark "$OUT/analysis" "$s"
 fi
 
+# 2b. the paper's single-objective baseline at fixed speeds, same evaluations per front point
+s=$(stamp "$OUT/analysis/.stamp")
+if fresh "$OUT/baseline" "$s" 2>/dev/null; then
+  stage "baseline up to date"
+else
+  stage "baseline: single-objective GA at fixed target speeds"
+  mkdir -p "$OUT/baseline"
+  $FLAP baseline --targets "$SPEEDS" --front "$OUT/analysis" --out "$OUT/baseline"
+  mark "$OUT/baseline" "$s"
+fi
+
 # 3. constant-speed flights through the nodes
 s=$(stamp "$OUT/analysis/.stamp" <(echo "$SPEEDS"))
 if fresh "$OUT/fly" "$s" 2>/dev/null; then

@@ -148,9 +148,17 @@ def _analysis_section(lines: list[str], out: Path, root: Path) -> None:
     _include(lines, analysis / 'coefficients.md')
     baseline = root / 'baseline'
     if baseline.is_dir():
-        lines.append('### Single-objective baseline')
+        lines.append('### Single-objective baseline (the paper: dominated by NSGA-II)')
         lines.append('')
-        _include(lines, baseline / 'baseline.md')
+        rows = _read_csv(baseline / 'baseline.csv')
+        if rows:
+            lines.append('| target m/s | found | speed m/s | power W | evaluations | verdict |')
+            lines.append('|---|---|---|---|---|---|')
+            for row in rows:
+                lines.append(f"| {row.get('target_mps')} | {row.get('found')} "
+                             f"| {_fmt(row.get('speed_mps'))} | {_fmt(row.get('power_w'))} "
+                             f"| {row.get('evaluations')} | {row.get('verdict')} |")
+            lines.append('')
         _image(lines, out, baseline / 'baseline.png', 'Single-objective baseline vs the front')
 
 

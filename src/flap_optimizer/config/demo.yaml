@@ -12,4 +12,3 @@ runs:
   master_seed: 20090615
 evaluation:
   backend: ros
-  chunk_size: 48               # the batch engine runs 16 gaits side by side: keep chunks large

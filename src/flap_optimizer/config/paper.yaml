@@ -25,7 +25,7 @@ runs:
 evaluation:
   backend: ros
   instances: 0        # 0 = one sim instance per CPU core
-  chunk_size: 0       # 0 = about four chunks per instance per generation
+  chunk_size: 0       # 0 = one chunk per instance, whole blocks of 16 lanes
   goal_timeout_s: 600.0
   retries: 3
 hypervolume:          # fixed reference, HV normalized to [0, 1] (see core/hypervolume.py)

@@ -126,7 +126,7 @@ class RosBackend:
         genes = np.asarray(genes, dtype=np.float64).reshape(-1, 8)
         n = genes.shape[0]
         proto_msg = protocol_to_msg(protocol)
-        size = self.chunk_size or max(1, -(-n // (4 * max(1, len(self.alive())))))
+        size = self.chunk_size or auto_chunk_size(n, len(self.alive()))
         chunks = [(s, min(n, s + size)) for s in range(0, n, size)]
         queue: deque[int] = deque(range(len(chunks)))
         attempts = [0] * len(chunks)
@@ -248,6 +248,18 @@ def prepare_ros_environment() -> None:
 
 def _send_goal(client: ActionClient, goal: Any) -> Any:
     return client.send_goal_async(goal)
+
+
+#: Gaits the batch engine advances side by side (flap_sim.core.lanes.LANES): chunks are
+#: multiples of it so that no instance runs a half-empty lane block.
+ENGINE_LANES = 16
+
+
+def auto_chunk_size(n: int, instances: int) -> int:
+    """One chunk per instance, rounded up to whole lane blocks (a goal costs a round trip,
+    and the engine is most efficient on full blocks); a failed chunk is re-dispatched whole."""
+    per_instance = -(-n // max(1, instances))
+    return max(1, -(-per_instance // ENGINE_LANES) * ENGINE_LANES)
 
 
 class Session:

@@ -2,7 +2,6 @@
 
 import argparse
 import csv
-import importlib.util
 import json
 
 import numpy as np
@@ -102,10 +101,6 @@ def test_cli_needs_a_budget(tmp_path):
         args.func(args)  # merged_front.csv missing
 
 
-HAVE_BATCH = importlib.util.find_spec('flap_sim.core.batch') is not None
-
-
-@pytest.mark.skipif(not HAVE_BATCH, reason='flap_sim.core.batch (evaluate_batch) not built yet')
 def test_baseline_with_the_simulator_on_a_short_protocol():
     evaluator = default_evaluator(EvaluationProtocol(duration_s=3.0, window_s=1.0), threads=1)
     (result,) = run_baselines([11.0], evaluator, BaselineSettings(evaluations=8,
@@ -113,8 +108,3 @@ def test_baseline_with_the_simulator_on_a_short_protocol():
     assert result.evaluations <= 8
     assert result.found or result.verdict == 'none feasible'
 
-
-@pytest.mark.skipif(HAVE_BATCH, reason='only meaningful while evaluate_batch is missing')
-def test_missing_batch_evaluator_is_a_clean_error():
-    with pytest.raises(ValueError, match='evaluate_batch'):
-        default_evaluator()

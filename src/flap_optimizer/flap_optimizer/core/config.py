@@ -99,7 +99,7 @@ class RunsConfig:
 @dataclass(frozen=True)
 class EvaluationConfig:
     """How batches are evaluated. ``instances``/``threads`` 0 = one per CPU core; ``chunk_size``
-    0 = automatic (about four chunks per instance per generation)."""
+    0 = automatic (one chunk per instance, in whole blocks of the engine's 16 lanes)."""
 
     backend: str = 'ros'
     instances: int = 0
