@@ -154,7 +154,8 @@ def _cross(ax, ay, az, bx, by, bz):  # noqa: ANN001, ANN202
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
-def _panel_kin(W, kb, k, ln, w, t, esy, esz, esdy, esdz, sp, cp, phid, phidd, x_qc, half_c):  # noqa: ANN001, ANN202, E501
+def _panel_kin(W, kb, k, ln, w, t, esy, esz, esdy, esdz, sp, cp, phid, phidd, x_qc, half_c,
+               mom):  # noqa: ANN001, ANN202, E501
     b = (kb + k * P_SIZE) * L + ln
     g_r, g_a, g_p = W[(R_G + 2 + 3 * k) * L + ln], W[(R_G + 3 + 3 * k) * L + ln], \
         W[(R_G + 4 + 3 * k) * L + ln]
@@ -193,38 +194,54 @@ def _panel_kin(W, kb, k, ln, w, t, esy, esz, esdy, esdz, sp, cp, phid, phidd, x_
     W[b + P_BC0 * L], W[b + P_BC1 * L] = x_qc * cz, -esz * cx
     W[b + P_BN0 * L], W[b + P_BN1 * L] = x_qc * nz, -esz * nx
     W[b + P_QD * L] = twd
+    o = k * N_MOM
+    m0, ms, mx = mom[o], mom[o + 1], mom[o + 2]
+    mss, msx, mxx = mom[o + 3], mom[o + 4], mom[o + 5]
+    s1x = m0 * x_qc - mx * cx
+    s1z = ms * esz - mx * cz
+    s2x = ms * edx - mx * cdx
+    s2z = ms * edz - mx * cdz
+    s3x = ms * eax - mx * cax
+    s3z = ms * eaz - mx * caz
+    pdot = (x_qc * s2x - cx * (msx * edx - mxx * cdx) + esz * (mss * edz - msx * cdz)
+            - cz * (msx * edz - mxx * cdz))
+    pcross = (x_qc * s3z - cx * (msx * eaz - mxx * caz) - esz * (mss * eax - msx * cax)
+              + cz * (msx * eax - mxx * cax))
+    inertia = (x_qc * (x_qc * m0 - 2.0 * cx * mx) + cx * cx * mxx
+               + esz * (esz * mss - 2.0 * cz * msx) + cz * cz * mxx)
+    return s1x, s1z, s2x, s2z, s3x, s3z, pdot, pcross, inertia
+
+
+N_MOM = 6  # per panel: sum over its points of 2 m times 1, s, xi, s^2, s xi, xi^2
+
+
+@numba.njit(cache=True, error_model='numpy')
+def _moments(pt_s, pt_xi, pt_m, pt_panel):  # noqa: ANN001, ANN202
+    """Mass moments of each panel's points (both wings: factor 2), ``N_MOM`` per panel.
+
+    Every point's position, velocity and acceleration is linear in its (s, xi), so the mass
+    sums of ``_kin`` and the point torques of ``_joint_power`` reduce to these moments.
+    """
+    mom = np.zeros(2 * N_MOM)
+    for i in range(pt_s.size):
+        o = pt_panel[i] * N_MOM
+        s, xi, m2 = pt_s[i], pt_xi[i], 2.0 * pt_m[i]
+        mom[o] += m2
+        mom[o + 1] += m2 * s
+        mom[o + 2] += m2 * xi
+        mom[o + 3] += m2 * s * s
+        mom[o + 4] += m2 * s * xi
+        mom[o + 5] += m2 * xi * xi
+    return mom
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
-def _kin_points(W, kb, k, i0, i1, x_qc, pt_s, pt_xi, pt_m):  # noqa: ANN001, ANN202
-    """Add the mass sums of points i0..i1 (all on panel ``k``, a constant)."""
-    b = (kb + k * P_SIZE) * L
-    for i in range(i0, i1):
-        s, xi, m = pt_s[i], pt_xi[i], pt_m[i]
-        for ln in range(L):
-            px = x_qc - xi * W[b + P_CX * L + ln]
-            pz = s * W[(kb + K_ESZ) * L + ln] - xi * W[b + P_CZ * L + ln]
-            vx = s * W[b + P_ESDX * L + ln] - xi * W[b + P_CDX * L + ln]
-            vz = s * W[b + P_ESDZ * L + ln] - xi * W[b + P_CDZ * L + ln]
-            ax = s * W[b + P_ESAX * L + ln] - xi * W[b + P_CAX * L + ln]
-            az = s * W[b + P_ESAZ * L + ln] - xi * W[b + P_CAZ * L + ln]
-            W[(kb + K_S1X) * L + ln] += 2.0 * m * px
-            W[(kb + K_S1Z) * L + ln] += 2.0 * m * pz
-            W[(kb + K_S2X) * L + ln] += 2.0 * m * vx
-            W[(kb + K_S2Z) * L + ln] += 2.0 * m * vz
-            W[(kb + K_S3X) * L + ln] += 2.0 * m * ax
-            W[(kb + K_S3Z) * L + ln] += 2.0 * m * az
-            W[(kb + K_PDOT) * L + ln] += 2.0 * m * (px * vx + pz * vz)
-            W[(kb + K_PCROSS) * L + ln] += 2.0 * m * (px * az - pz * ax)
-            W[(kb + K_INERTIA) * L + ln] += 2.0 * m * (px * px + pz * pz)
-
-
-@numba.njit(cache=True, inline='always', error_model='numpy')
-def _kin(W, kb, cst, pt_s, pt_xi, pt_m, n_in):  # noqa: ANN001, ANN202
+def _kin(W, kb, cst, mom):  # noqa: ANN001, ANN202
     """Joint-only quantities of every lane at the lane's time ``W[R_T]`` into rows kb..."""
     two_pi = 2.0 * math.pi
     x_qc = cst[C_XQC]
     half_c = 0.5 * cst[C_CHORD]
+    s1x_b, i_b = cst[C_MB] * cst[C_XBC], cst[C_IB]
     for ln in range(L):
         t = W[R_T * L + ln]
         a_di = W[R_G * L + ln]
@@ -237,22 +254,19 @@ def _kin(W, kb, cst, pt_s, pt_xi, pt_m, n_in):  # noqa: ANN001, ANN202
         esdy, esdz = -phid * sp, phid * cp
         W[(kb + K_ESY) * L + ln], W[(kb + K_ESZ) * L + ln] = esy, esz
         W[(kb + K_QD0) * L + ln] = phid
-        _panel_kin(W, kb, 0, ln, w, t, esy, esz, esdy, esdz, sp, cp, phid, phidd, x_qc, half_c)
-        _panel_kin(W, kb, 1, ln, w, t, esy, esz, esdy, esdz, sp, cp, phid, phidd, x_qc, half_c)
-        W[(kb + K_S1X) * L + ln] = cst[C_MB] * cst[C_XBC]
-        W[(kb + K_S1Z) * L + ln] = 0.0
-        W[(kb + K_S2X) * L + ln] = 0.0
-        W[(kb + K_S2Z) * L + ln] = 0.0
-        W[(kb + K_S3X) * L + ln] = 0.0
-        W[(kb + K_S3Z) * L + ln] = 0.0
-        W[(kb + K_PDOT) * L + ln] = 0.0
-        W[(kb + K_PCROSS) * L + ln] = 0.0
-        W[(kb + K_INERTIA) * L + ln] = 0.0
-    n_pin = 2 * n_in  # mass points of the inner panel (they come first)
-    _kin_points(W, kb, 0, 0, n_pin, x_qc, pt_s, pt_xi, pt_m)
-    _kin_points(W, kb, 1, n_pin, pt_s.size, x_qc, pt_s, pt_xi, pt_m)
-    for ln in range(L):
-        W[(kb + K_INERTIA) * L + ln] = cst[C_IB] + W[(kb + K_INERTIA) * L + ln]
+        a1x, a1z, a2x, a2z, a3x, a3z, apd, apc, ain = _panel_kin(
+            W, kb, 0, ln, w, t, esy, esz, esdy, esdz, sp, cp, phid, phidd, x_qc, half_c, mom)
+        b1x, b1z, b2x, b2z, b3x, b3z, bpd, bpc, bin_ = _panel_kin(
+            W, kb, 1, ln, w, t, esy, esz, esdy, esdz, sp, cp, phid, phidd, x_qc, half_c, mom)
+        W[(kb + K_S1X) * L + ln] = s1x_b + a1x + b1x
+        W[(kb + K_S1Z) * L + ln] = a1z + b1z
+        W[(kb + K_S2X) * L + ln] = a2x + b2x
+        W[(kb + K_S2Z) * L + ln] = a2z + b2z
+        W[(kb + K_S3X) * L + ln] = a3x + b3x
+        W[(kb + K_S3Z) * L + ln] = a3z + b3z
+        W[(kb + K_PDOT) * L + ln] = apd + bpd
+        W[(kb + K_PCROSS) * L + ln] = apc + bpc
+        W[(kb + K_INERTIA) * L + ln] = i_b + (ain + bin_)
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
@@ -386,37 +400,42 @@ def _derivs(W, ry, kb, rdy, cst, st_s, st_w, n_in, cit, sit):  # noqa: ANN001, A
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
-def _point_torques(W, k, i0, i1, g, x_qc, pt_s, pt_xi, pt_m):  # noqa: ANN001, ANN202
-    """Torque about r0 of the mass points i0..i1 (all on panel ``k``) into R_TQ + 3 k."""
+def _panel_torque(W, k, ln, mom, x_qc, thd, thdd, ax_b, az_b, gx, gz, esy, esz):  # noqa: ANN001, ANN202, E501
+    """Torque about r0 of the mass points of panel ``k`` (one wing) in lane ``ln``.
+
+    A point at (s, xi) has arm s e_s - xi c_hat and force m (f0 + s fs + xi fx), so the sum
+    is e_s x (sum m s f) - c_hat x (sum m xi f), from the panel's mass moments.
+    """
     kb = R_KA
-    b = (kb + k * P_SIZE) * L
-    rt = (R_TQ + 3 * k) * L
-    for i in range(i0, i1):
-        s, xi, m = pt_s[i], pt_xi[i], pt_m[i]
-        for ln in range(L):
-            thd = W[(R_Y + 5) * L + ln]
-            gx, gz = -g * W[R_STH * L + ln], -g * W[R_CTH * L + ln]
-            ax_b, az_b, thdd = W[R_ACC * L + ln], W[(R_ACC + 1) * L + ln], W[(R_ACC + 2) * L + ln]
-            dx = -xi * W[b + P_CX * L + ln]
-            dy_ = s * W[(kb + K_ESY) * L + ln] - xi * W[b + P_CY * L + ln]
-            dz = s * W[(kb + K_ESZ) * L + ln] - xi * W[b + P_CZ * L + ln]
-            px, pz = x_qc + dx, dz
-            vx = s * W[b + P_ESDX * L + ln] - xi * W[b + P_CDX * L + ln]
-            vz = s * W[b + P_ESDZ * L + ln] - xi * W[b + P_CDZ * L + ln]
-            ax = ax_b - thdd * pz - thd * thd * px - 2.0 * thd * vz + s * W[b + P_ESAX * L + ln] \
-                - xi * W[b + P_CAX * L + ln]
-            ay = s * W[b + P_ESAY * L + ln] - xi * W[b + P_CAY * L + ln]
-            az = az_b + thdd * px - thd * thd * pz + 2.0 * thd * vx + s * W[b + P_ESAZ * L + ln] \
-                - xi * W[b + P_CAZ * L + ln]
-            fx, fy, fz = m * (ax - gx), m * ay, m * (az - gz)
-            cx_, cy_, cz_ = _cross(dx, dy_, dz, fx, fy, fz)
-            W[rt + ln] += cx_
-            W[rt + L + ln] += cy_
-            W[rt + 2 * L + ln] += cz_
+    b = (kb + k * P_SIZE) * L + ln
+    cx, cy, cz = W[b + P_CX * L], W[b + P_CY * L], W[b + P_CZ * L]
+    edx, edz = W[b + P_ESDX * L], W[b + P_ESDZ * L]
+    cdx, cdz = W[b + P_CDX * L], W[b + P_CDZ * L]
+    eax, eay, eaz = W[b + P_ESAX * L], W[b + P_ESAY * L], W[b + P_ESAZ * L]
+    cax, cay, caz = W[b + P_CAX * L], W[b + P_CAY * L], W[b + P_CAZ * L]
+    o = k * N_MOM
+    hs, hx = 0.5 * mom[o + 1], 0.5 * mom[o + 2]
+    hss, hsx, hxx = 0.5 * mom[o + 3], 0.5 * mom[o + 4], 0.5 * mom[o + 5]
+    thd2 = thd * thd
+    f0x = ax_b - gx - thd2 * x_qc
+    f0z = az_b - gz + thdd * x_qc
+    fsx = -thdd * esz - 2.0 * thd * edz + eax
+    fsy = eay
+    fsz = -thd2 * esz + 2.0 * thd * edx + eaz
+    fxx = thdd * cz + thd2 * cx + 2.0 * thd * cdz - cax
+    fxy = -cay
+    fxz = -thdd * cx + thd2 * cz - 2.0 * thd * cdx - caz
+    asx, asy, asz = hs * f0x + hss * fsx + hsx * fxx, hss * fsy + hsx * fxy, \
+        hs * f0z + hss * fsz + hsx * fxz
+    axx, axy, axz = hx * f0x + hsx * fsx + hxx * fxx, hsx * fsy + hxx * fxy, \
+        hx * f0z + hsx * fsz + hxx * fxz
+    t1x, t1y, t1z = _cross(0.0, esy, esz, asx, asy, asz)
+    t2x, t2y, t2z = _cross(cx, cy, cz, axx, axy, axz)
+    return t1x - t2x, t1y - t2y, t1z - t2z
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
-def _joint_power(W, cst, n_in, pt_s, pt_xi, pt_m):  # noqa: ANN001, ANN202
+def _joint_power(W, cst, mom):  # noqa: ANN001, ANN202
     """(positive, net) joint power at rows R_Y / R_KA right after their ``_derivs`` (which
     left the panel force sums in R_SUM), into R_PPOS / R_PNET.
 
@@ -427,27 +446,22 @@ def _joint_power(W, cst, n_in, pt_s, pt_xi, pt_m):  # noqa: ANN001, ANN202
     x_qc = cst[C_XQC]
     kb = R_KA
     for ln in range(L):
-        W[R_TQ * L + ln] = 0.0
-        W[(R_TQ + 1) * L + ln] = 0.0
-        W[(R_TQ + 2) * L + ln] = 0.0
-        W[(R_TQ + 3) * L + ln] = 0.0
-        W[(R_TQ + 4) * L + ln] = 0.0
-        W[(R_TQ + 5) * L + ln] = 0.0
-    n_pin = 2 * n_in
-    _point_torques(W, 0, 0, n_pin, g, x_qc, pt_s, pt_xi, pt_m)
-    _point_torques(W, 1, n_pin, pt_s.size, g, x_qc, pt_s, pt_xi, pt_m)
-    for ln in range(L):
-        tdi = W[R_TQ * L + ln] + W[(R_TQ + 3) * L + ln]
+        thd = W[(R_Y + 5) * L + ln]
+        gx, gz = -g * W[R_STH * L + ln], -g * W[R_CTH * L + ln]
+        ax_b, az_b, thdd = W[R_ACC * L + ln], W[(R_ACC + 1) * L + ln], W[(R_ACC + 2) * L + ln]
+        esy, esz = W[(kb + K_ESY) * L + ln], W[(kb + K_ESZ) * L + ln]
+        t0x, t0y, t0z = _panel_torque(W, 0, ln, mom, x_qc, thd, thdd, ax_b, az_b, gx, gz, esy,
+                                      esz)
+        t1x, t1y, t1z = _panel_torque(W, 1, ln, mom, x_qc, thd, thdd, ax_b, az_b, gx, gz, esy,
+                                      esz)
+        tdi = t0x + t1x
         for k in range(2):
             b = (kb + k * P_SIZE) * L + ln
             rs = (R_SUM + 4 * k) * L + ln
             tdi -= W[b + P_CX * L] * W[rs + 3 * L] - W[b + P_NX * L] * W[rs + 2 * L]
-        W[R_TDI * L + ln] = tdi
-    for ln in range(L):
-        esy, esz = W[(kb + K_ESY) * L + ln], W[(kb + K_ESZ) * L + ln]
-        tau_i = -(esy * W[(R_TQ + 1) * L + ln] + esz * W[(R_TQ + 2) * L + ln])
-        tau_e = -(esy * W[(R_TQ + 4) * L + ln] + esz * W[(R_TQ + 5) * L + ln])
-        p0 = W[R_TDI * L + ln] * W[(kb + K_QD0) * L + ln]
+        tau_i = -(esy * t0y + esz * t0z)
+        tau_e = -(esy * t1y + esz * t1z)
+        p0 = tdi * W[(kb + K_QD0) * L + ln]
         p1 = tau_i * W[(kb + P_QD) * L + ln]
         p2 = tau_e * W[(kb + P_SIZE + P_QD) * L + ln]
         W[R_PPOS * L + ln] = 2.0 * (max(p0, 0.0) + max(p1, 0.0) + max(p2, 0.0))
@@ -476,6 +490,7 @@ def _run_worker(idx, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, c
                 st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel, raw, cit, sit):
     """Fly the individuals ``idx`` through LANES lanes, refilling lanes as individuals finish."""
     W = np.zeros(N_ROWS * L)
+    mom = _moments(pt_s, pt_xi, pt_m, pt_panel)
     rec = np.zeros((L, RAW_SIZE))
     lane_ind = np.full(L, -1, dtype=np.int64)
     steps = np.zeros(L, dtype=np.int64)
@@ -491,18 +506,18 @@ def _run_worker(idx, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, c
             lane_ind[ln] = idx[nxt]
             nxt += 1
             live += 1
-    _kin(W, R_KA, cst, pt_s, pt_xi, pt_m, n_in)
+    _kin(W, R_KA, cst, mom)
     half = 0.5 * dt
     sixth = dt / 6.0
     while live > 0:
         for ln in range(L):
             W[R_T * L + ln] = steps[ln] * dt + half
-        _kin(W, R_KB, cst, pt_s, pt_xi, pt_m, n_in)
+        _kin(W, R_KB, cst, mom)
         for ln in range(L):
             W[R_T * L + ln] = steps[ln] * dt + dt
-        _kin(W, R_KC, cst, pt_s, pt_xi, pt_m, n_in)
+        _kin(W, R_KC, cst, mom)
         _derivs(W, R_Y, R_KA, R_K1, cst, st_s, st_w, n_in, cit, sit)
-        _joint_power(W, cst, n_in, pt_s, pt_xi, pt_m)
+        _joint_power(W, cst, mom)
         for m in range(6):
             for ln in range(L):
                 W[(R_YT + m) * L + ln] = W[(R_Y + m) * L + ln] + half * W[(R_K1 + m) * L + ln]
@@ -575,7 +590,7 @@ def _run_worker(idx, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, c
         if refill:  # kinematics at t = 0 for the new lanes only (scratch set, then copied)
             for ln in range(L):
                 W[R_T * L + ln] = 0.0
-            _kin(W, R_KN, cst, pt_s, pt_xi, pt_m, n_in)
+            _kin(W, R_KN, cst, mom)
             for ln in range(L):
                 if fresh[ln]:
                     for r in range(K_SIZE):
