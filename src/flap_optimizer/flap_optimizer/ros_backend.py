@@ -127,7 +127,10 @@ class RosBackend:
         n = genes.shape[0]
         proto_msg = protocol_to_msg(protocol)
         size = self.chunk_size or auto_chunk_size(n, len(self.alive()))
-        chunks = [(s, min(n, s + size)) for s in range(0, n, size)]
+        # strided chunks: individual i goes to chunk i % n_chunks, so that every chunk mixes
+        # cheap gaits (a guard ends them early) and full flights, and instances finish together
+        n_chunks = -(-n // size)
+        chunks = [np.arange(k, n, n_chunks) for k in range(n_chunks)]
         queue: deque[int] = deque(range(len(chunks)))
         attempts = [0] * len(chunks)
         results: list[Evaluated | None] = [None] * n
@@ -135,8 +138,7 @@ class RosBackend:
             for inst in self.alive():
                 if inst.chunk is None and queue:
                     k = queue.popleft()
-                    s, e = chunks[k]
-                    goal = EvaluateKinematics.Goal(individuals=genes_to_msgs(genes[s:e]),
+                    goal = EvaluateKinematics.Goal(individuals=genes_to_msgs(genes[chunks[k]]),
                                                    protocol=proto_msg)
                     inst.chunk, inst.started, inst.gone_since = k, time.monotonic(), None
                     inst.handle = inst.result_future = None
@@ -152,13 +154,13 @@ class RosBackend:
                 if failure is None:
                     continue
                 if failure == '':
-                    inst.evaluated += chunks[k][1] - chunks[k][0]
+                    inst.evaluated += len(chunks[k])
                     inst.chunk = None
                     continue
                 self._retire(inst, failure)
                 attempts[k] += 1
                 if attempts[k] > self.retries:
-                    raise RuntimeError(f'chunk {chunks[k]} failed {attempts[k]} times; last: '
+                    raise RuntimeError(f'chunk {k} failed {attempts[k]} times; last: '
                                        f'{failure}')
                 queue.appendleft(k)
             if (queue or any(i.chunk is not None for i in self.instances)) and not self.alive():
@@ -169,7 +171,7 @@ class RosBackend:
         assert all(r is not None for r in results)
         return [r for r in results if r is not None]
 
-    def _poll(self, inst: Instance, chunk: tuple[int, int],
+    def _poll(self, inst: Instance, chunk: np.ndarray,
               results: list[Evaluated | None]) -> str | None:
         """None: still running; '': done (results stored); otherwise the failure reason."""
         now = time.monotonic()
@@ -198,16 +200,15 @@ class RosBackend:
         if not inst.result_future.done():
             return None
         response = inst.result_future.result()
-        s, e = chunk
         if response is None or response.status != GoalStatus.STATUS_SUCCEEDED:
             status = None if response is None else response.status
             return f'goal ended with status {status}'
         msgs = list(response.result.results)
-        if len(msgs) != e - s:
-            return f'{len(msgs)} results for {e - s} individuals'
+        if len(msgs) != len(chunk):
+            return f'{len(msgs)} results for {len(chunk)} individuals'
         for j, msg in enumerate(msgs):
             result: EvaluationResult = result_from_msg(msg)
-            results[s + j] = Evaluated(result, inst.label)
+            results[int(chunk[j])] = Evaluated(result, inst.label)
         return ''
 
     def _retire(self, inst: Instance, reason: str) -> None:
