@@ -13,6 +13,7 @@ import argparse
 import csv
 import json
 import logging
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -117,9 +118,10 @@ def _model_domain(path: Path) -> tuple[float, float] | None:
 
 def _fmt(value: Any, digits: int = 2) -> str:
     try:
-        return f'{float(value):.{digits}f}'
+        number = float(value)
     except (TypeError, ValueError):
         return '–'
+    return f'{number:.{digits}f}' if math.isfinite(number) else '–'
 
 
 def _analysis_section(lines: list[str], out: Path, root: Path) -> None:

@@ -61,6 +61,14 @@ def test_baseline_finds_feasible_gaits_within_budget_and_judges_them():
     assert not impossible.found and impossible.verdict == 'none feasible'
 
 
+def test_baseline_csv_never_holds_nan(tmp_path):
+    results = run_baselines([40.0], SyntheticEvaluator(), BaselineSettings(evaluations=50),
+                            *_front())
+    assert not results[0].found
+    text = write_baseline_csv(results, tmp_path / 'baseline.csv').read_text()
+    assert 'nan' not in text.lower() and 'none feasible' in text
+
+
 def test_baseline_outputs(tmp_path):
     results = run_baselines([10.0, 15.0], SyntheticEvaluator(),
                             BaselineSettings(evaluations=300), *_front())

@@ -224,6 +224,13 @@ def write_baseline_csv(results: Sequence[BaselineResult], path: str | Path) -> P
         writer.writerow(columns)
         for r in results:
             row = r.as_row()
-            writer.writerow([row.get(c, '') for c in columns[:8]]
-                            + [repr(float(g)) for g in r.genes])
+            writer.writerow([_cell(row.get(c, '')) for c in columns[:8]]
+                            + [_cell(float(g)) for g in r.genes])
     return path
+
+
+def _cell(value: Any) -> Any:
+    """A CSV cell: an undefined number (nothing feasible found) is written empty, never NaN."""
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else ''
+    return value
