@@ -492,7 +492,9 @@ def test_two_instances_do_not_interfere(harness, lock):
         lock.cmd.publish(gait_trajectory(GAIT, 0.0, 0.3))
         lock.wait_state_at(0.3)
         time.sleep(0.2)
-        assert other.latest_time() == 0.0
+        # /other has not moved: its latest state (if its post-reset state has arrived at all:
+        # -1 = none received yet) is at t = 0
+        assert other.latest_time() in (-1.0, 0.0)
         protocol = EvaluationProtocol(duration_s=1.0, window_s=0.5)
         genes = np.tile(GAIT, (4, 1))
         results = {}
