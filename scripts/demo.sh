@@ -45,49 +45,36 @@ else
   mark "$OUT/optimize" "$s"
 fi
 
+# run_stage DIR STAMP DESCRIPTION COMMAND...: run COMMAND unless DIR's stamp equals STAMP
+run_stage() {
+  local dir=$1 s=$2 what=$3; shift 3
+  if fresh "$dir" "$s"; then stage "$what: up to date"; return; fi
+  stage "$what"
+  mkdir -p "$dir"
+  "$@"
+  mark "$dir" "$s"
+}
+MODEL=$OUT/analysis/model.yaml
+
 # 2. innovization
-s=$(stamp "$OUT/optimize/.stamp")
-if fresh "$OUT/analysis" "$s" 2>/dev/null; then
-  stage "analysis up to date"
-else
-  stage "analysis: merged front, parameter models, model.yaml"
-  mkdir -p "$OUT/analysis"
+run_stage "$OUT/analysis" "$(stamp "$OUT/optimize/.stamp")" \
+  "analysis: merged front, parameter models, model.yaml" \
   $FLAP analyze "$OUT/optimize" --out "$OUT/analysis"
-  mark "$OUT/analysis" "$s"
-fi
 
 # 2b. the paper's single-objective baseline at fixed speeds, same evaluations per front point
-s=$(stamp "$OUT/analysis/.stamp")
-if fresh "$OUT/baseline" "$s" 2>/dev/null; then
-  stage "baseline up to date"
-else
-  stage "baseline: single-objective GA at fixed target speeds"
-  mkdir -p "$OUT/baseline"
+run_stage "$OUT/baseline" "$(stamp "$OUT/analysis/.stamp")" \
+  "baseline: single-objective GA at fixed target speeds" \
   $FLAP baseline --targets "$SPEEDS" --front "$OUT/analysis" --out "$OUT/baseline"
-  mark "$OUT/baseline" "$s"
-fi
 
 # 3. constant-speed flights through the nodes
-s=$(stamp "$OUT/analysis/.stamp" <(echo "$SPEEDS"))
-if fresh "$OUT/fly" "$s" 2>/dev/null; then
-  stage "constant-speed flights up to date"
-else
-  stage "flights at $SPEEDS m/s (sim + controller + recorder nodes)"
-  mkdir -p "$OUT/fly"
-  $FLAP fly --model "$OUT/analysis/model.yaml" --speeds "$SPEEDS" --out "$OUT/fly"
-  mark "$OUT/fly" "$s"
-fi
+run_stage "$OUT/fly" "$(stamp "$OUT/analysis/.stamp" <(echo "$SPEEDS"))" \
+  "flights at $SPEEDS m/s (sim + controller + recorder nodes)" \
+  $FLAP fly --model "$MODEL" --speeds "$SPEEDS" --out "$OUT/fly"
 
 # 4. in-flight changes
-s=$(stamp "$OUT/analysis/.stamp" <(echo "$SCHEDULE"))
-if fresh "$OUT/transitions" "$s" 2>/dev/null; then
-  stage "in-flight changes up to date"
-else
-  stage "in-flight speed changes $SCHEDULE"
-  mkdir -p "$OUT/transitions"
-  $FLAP fly --model "$OUT/analysis/model.yaml" --schedule "$SCHEDULE" --out "$OUT/transitions"
-  mark "$OUT/transitions" "$s"
-fi
+run_stage "$OUT/transitions" "$(stamp "$OUT/analysis/.stamp" <(echo "$SCHEDULE"))" \
+  "in-flight speed changes $SCHEDULE" \
+  $FLAP fly --model "$MODEL" --schedule "$SCHEDULE" --out "$OUT/transitions"
 
 # 5. report
 stage "report"

@@ -21,7 +21,6 @@ from __future__ import annotations
 import math
 import time
 
-import rclpy
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -228,12 +227,7 @@ class ControllerNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of the ``controller`` executable."""
-    try:
-        return run_node(ControllerNode, args)
-    except Exception as err:  # SIGTERM race: rclpy shut the context down inside spin()
-        if 'context is not valid' in str(err) or not rclpy.ok():
-            return 0  # run_node's cleanup (destroy_node: bag/stream closed) already ran
-        raise
+    return run_node(ControllerNode, args)  # run_node also absorbs the SIGTERM context race
 
 
 if __name__ == '__main__':

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import importlib
 
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -110,12 +109,7 @@ class RecorderNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of the ``recorder`` executable."""
-    try:
-        return run_node(RecorderNode, args)
-    except Exception as err:  # SIGTERM race: rclpy shut the context down inside spin()
-        if 'context is not valid' in str(err) or not rclpy.ok():
-            return 0  # run_node's cleanup (destroy_node: bag/stream closed) already ran
-        raise
+    return run_node(RecorderNode, args)  # run_node also absorbs the SIGTERM context race
 
 
 if __name__ == '__main__':

@@ -20,23 +20,25 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None,
     rclpy.init(args=args)
     node: Node | None = None
     executor: Executor | None = None
+    code = 0
     try:
-        node = factory()
-        executor = executor_factory()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        try:
+            node = factory()
+            executor = executor_factory()
+            executor.add_node(node)
+            executor.spin()
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except ValueError as err:
+            rclpy.logging.get_logger('flap').fatal(str(err))
+            code = 2
+        finally:
+            if executor is not None:
+                executor.shutdown()
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
     except RuntimeError as err:  # rclpy's RCLError: SIGTERM can invalidate the context mid-spin
-        if rclpy.ok() and 'context is not valid' not in str(err):
+        if rclpy.ok() and 'context is not valid' not in str(err):  # or during the cleanup
             raise
-    except ValueError as err:
-        rclpy.logging.get_logger('flap').fatal(str(err))
-        return 2
-    finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return code
