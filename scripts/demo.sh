@@ -50,6 +50,7 @@ run_stage() {
   local dir=$1 s=$2 what=$3; shift 3
   if fresh "$dir" "$s"; then stage "$what: up to date"; return; fi
   stage "$what"
+  rm -rf "$dir"  # no stale outputs (a recorder refuses an existing bag) from an older run
   mkdir -p "$dir"
   "$@"
   mark "$dir" "$s"
