@@ -18,10 +18,11 @@ Timing (``mode``): ``realtime`` paces sim time at ``real_time_factor`` x wall ti
 steps as fast as possible in chunks; ``lockstep`` steps only while the received commands cover
 the next step (always, when flying wing_kinematics). A guard trip (diverging flight) publishes
 FlightState INVALID with the reason; the node then stops advancing until ``reset``.
-The node spins in a MultiThreadedExecutor with three mutually exclusive callback groups: the
-flight timer, commands/services/parameters (the default group) and the evaluate action; a lock
-serialises access to the sim state between the first two (a timer tick lasts <= 50 ms), and
-the action touches no sim state, so an evaluation never stops the flight or the services.
+The node spins in a SingleThreadedExecutor: the flight timer, commands, services and parameters
+never run at once (a timer tick lasts <= 50 ms of wall time, so a command waits at most that).
+The evaluate action's batches run on a worker thread (the numba kernel releases the GIL) and are
+awaited from a coroutine, so an evaluation never stops the flight or the services. (rclpy's
+MultiThreadedExecutor is avoided on purpose: see ``flap_sim.ros_util``.)
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ import math
 import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from typing import Any
 
@@ -43,8 +45,6 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
@@ -77,7 +77,7 @@ from flap_sim.core.trajectory import (
     TrajectoryLimits,
     covered_steps,
 )
-from flap_sim.ros_util import run_node
+from flap_sim.ros_util import in_worker, run_node
 
 TICK_WALL_BUDGET_S = 0.05
 SERVICE_QOS = QoSProfile(depth=100)
@@ -125,7 +125,7 @@ class SimNode(Node):
         self.aircraft = load_aircraft(cfg.aircraft_file or None)
         self.sim = Simulator(self.aircraft, EvaluationProtocol(
             dt_s=cfg.dt_s, initial_speed_mps=cfg.initial_speed_mps))
-        self.buffer = TrajectoryBuffer(self._limits(cfg), cfg.stop_time_s)
+        self.buffer = TrajectoryBuffer(self._limits(cfg), cfg.stop_time_s, cfg.splice_blend_s)
         self.genes: np.ndarray | None = None
         self.paused = False
         self.invalid_reported = False
@@ -143,13 +143,12 @@ class SimNode(Node):
         self.create_service(ResetSimulation, 'reset', self.reset_callback, qos_profile=SERVICE_QOS)
         self.create_service(SetBool, 'pause', self.pause_callback, qos_profile=SERVICE_QOS)
         self.create_service(StepSimulation, 'step', self.step_callback, qos_profile=SERVICE_QOS)
-        self.action_group = MutuallyExclusiveCallbackGroup()
+        self.eval_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix='evaluate')
         self.action_server = ActionServer(
             self, EvaluateKinematics, 'evaluate', self.execute_callback,
             goal_callback=self.goal_callback, cancel_callback=self.cancel_callback,
-            callback_group=self.action_group, goal_service_qos_profile=SERVICE_QOS,
+            goal_service_qos_profile=SERVICE_QOS,
             result_service_qos_profile=SERVICE_QOS, cancel_service_qos_profile=SERVICE_QOS)
-        self.timer_group = MutuallyExclusiveCallbackGroup()
         self.timer = None
         self._make_timer()
         self.publish(force=True)
@@ -188,6 +187,7 @@ class SimNode(Node):
         self.config = candidate
         self.buffer.limits = self._limits(candidate)
         self.buffer.stop_time_s = candidate.stop_time_s
+        self.buffer.blend_s = candidate.splice_blend_s
         if (candidate.mode, candidate.update_rate_hz) != (old.mode, old.update_rate_hz):
             self._make_timer()
         self._anchor()
@@ -202,8 +202,7 @@ class SimNode(Node):
         if not self.config.publish_state:
             return
         period = 1.0 / self.config.update_rate_hz if self.config.mode == 'realtime' else 1e-3
-        self.timer = self.create_timer(period, self.timer_callback,
-                                       callback_group=self.timer_group)
+        self.timer = self.create_timer(period, self.timer_callback)
 
     def _anchor(self) -> None:
         self.anchor_wall = time.perf_counter()
@@ -399,8 +398,18 @@ class SimNode(Node):
         """Cancelling is always possible (between chunks)."""
         return CancelResponse.ACCEPT
 
-    def execute_callback(self, goal_handle: Any) -> EvaluateKinematics.Result:
-        """Evaluate the goal's individuals in chunks, with feedback, cancel and a timeout."""
+    def destroy_node(self) -> None:
+        """Stop the evaluation worker (a running batch is abandoned), then the node."""
+        self.eval_pool.shutdown(wait=False, cancel_futures=True)
+        super().destroy_node()
+
+    async def execute_callback(self, goal_handle: Any) -> EvaluateKinematics.Result:
+        """Evaluate the goal's individuals in chunks, with feedback, cancel and a timeout.
+
+        Each chunk runs on the worker thread; between chunks this coroutine (on the executor
+        thread) publishes feedback and checks cancel and the timeout; concurrent goals take turns
+        on the one worker, chunk by chunk.
+        """
         cfg = self.config
         goal = goal_handle.request
         n = len(goal.individuals)
@@ -433,7 +442,8 @@ class SimNode(Node):
                 goal_handle.abort()
                 return result
             chunk = genes[len(done):len(done) + cfg.evaluation_chunk]
-            done.extend(evaluate_batch(chunk, protocol, self.aircraft, threads))
+            done.extend(await in_worker(self, self.eval_pool, evaluate_batch, chunk, protocol,
+                                        self.aircraft, threads))
             feedback.done = len(done)
             goal_handle.publish_feedback(feedback)
         result.results = _finish(done, n, '')
@@ -452,8 +462,8 @@ def _finish(done: list[EvaluationResult], n: int, reason: str) -> list[ResultMsg
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the node; a MultiThreadedExecutor so that the evaluate action starves nothing."""
-    return run_node(SimNode, args, lambda: MultiThreadedExecutor(num_threads=3))
+    """Run the node (SingleThreadedExecutor; evaluations on the node's worker thread)."""
+    return run_node(SimNode, args)
 
 
 if __name__ == '__main__':

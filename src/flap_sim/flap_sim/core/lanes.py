@@ -598,10 +598,14 @@ def _run_worker(idx, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, c
                     fresh[ln] = False
 
 
-@numba.njit(cache=True, parallel=True, error_model='numpy')
+@numba.njit(cache=True, parallel=True, nogil=True, error_model='numpy')
 def fly_lanes(order, n_workers, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, cst,  # noqa: ANN001, ANN202, E501
               st_s, st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel, raw, cit, sit):
-    """Fly the individuals ``order`` (indices into ``genes``), split over ``n_workers``."""
+    """Fly the individuals ``order`` (indices into ``genes``), split over ``n_workers``.
+
+    Runs without the GIL (``nogil``): the sim node's executor thread keeps serving while an
+    evaluation batch runs on its worker thread.
+    """
     n = order.size
     for c in numba.prange(n_workers):
         lo = c * n // n_workers

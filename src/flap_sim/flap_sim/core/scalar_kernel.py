@@ -322,7 +322,7 @@ def _joint_power(y, kin, cst, st_s, st_panel, pt_s, pt_xi, pt_m, pt_panel, acc, 
     return pos, 2.0 * (p0 + p1 + p2)
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, nogil=True)
 def fly_batch_scalar(genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, cst, st_s, st_w,  # noqa: ANN001, ANN202, E501
                st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel, active, raw, traj, record_every):
     n = genes.shape[0]
