@@ -39,10 +39,11 @@ def parse(names=SYMMETRIC_JOINT_NAMES, stamp=0.0, tfs=(0.1, 0.2), pos=None, vel=
     return parse_command(names, stamp, tfs, pos, vel, acc, now, LIMITS)
 
 
-def gait_command(t0, t1, spacing, now):
+def gait_command(t0, t1, spacing, now, stamp=None):
     times = np.arange(t0, t1 + 1e-9, spacing)
     q, qd, qdd = zip(*(joint_angles(GENES, t) for t in times), strict=True)
-    return parse_command(SYMMETRIC_JOINT_NAMES, 0.0 if now == 0.0 else now, times - now,
+    stamp = now if stamp is None else stamp
+    return parse_command(SYMMETRIC_JOINT_NAMES, stamp, times - stamp,
                          [list(v) for v in q], [list(v) for v in qd], [list(v) for v in qdd],
                          now, LIMITS)
 
@@ -183,6 +184,33 @@ def test_whipping_splice_is_rejected_and_buffer_unchanged():
         buf.insert(cmd, 0.3)
     for a, b in zip(state, buf.sample(np.linspace(0, 1.2, 50)), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_late_command_joins_the_held_motion_over_the_blend_time():
+    """A stream that resumes after its coverage ran out is blended in, not whipped in."""
+    def resumed(blend_s):
+        buf = TrajectoryBuffer(LIMITS, blend_s=blend_s)
+        buf.insert(gait_command(0.0, 0.5, 0.005, 0.0), 0.0)  # ran out at 0.5 s, held from 0.7
+        held = buf.sample(0.9)
+        buf.insert(gait_command(0.85, 1.5, 0.005, 0.9, stamp=0.85), 0.9)  # from a stale clock
+        return buf, held
+
+    buf, held = resumed(0.1)
+    for a, b in zip(held, buf.sample(0.9), strict=True):  # continuous at the junction
+        np.testing.assert_allclose(a, b, atol=1e-9)
+    t = np.linspace(0.9, 1.0, 201)
+    peak = np.abs(buf.sample(t)[1]).max()
+    gait_peak = max(np.abs(joint_angles(GENES, x)[1]).max() for x in t)
+    assert peak < 5.0 * gait_peak, (peak, gait_peak)
+    t = np.linspace(1.0, 1.5, 101)  # after the blend: the commanded gait exactly
+    for a, b in zip(buf.sample(t), zip(*(joint_angles(GENES, x) for x in t), strict=True),
+                    strict=True):
+        np.testing.assert_allclose(a, np.array(b), atol=1e-7)
+    try:
+        whip, _ = resumed(0.0)  # without the blend: the first 5 ms segment carries the jump
+        assert np.abs(whip.sample(np.linspace(0.9, 0.905, 51))[1]).max() > 10 * peak
+    except TrajectoryError:
+        pass  # or it is too fast to be accepted at all
 
 
 def test_coverage_and_prune_bound_memory():

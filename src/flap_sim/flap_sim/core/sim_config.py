@@ -32,6 +32,7 @@ RANGES: dict[str, tuple[float, float]] = {
     'max_command_horizon_s': (0.01, 86_400.0),
     'max_trajectory_points': (1, 1_000_000),
     'stop_time_s': (0.001, 10.0),
+    'splice_blend_s': (0.0, 1.0),
     'max_joint_rate_rad_s': (0.1, 1e4),
     'max_joint_accel_rad_s2': (1.0, 1e7),
     'dihedral_limit_rad': (0.0, math.pi / 2),
@@ -74,6 +75,7 @@ class SimConfig:
     max_command_horizon_s: float = 3600.0
     max_trajectory_points: int = 200_000
     stop_time_s: float = 0.2
+    splice_blend_s: float = 0.1
     max_joint_rate_rad_s: float = 200.0
     max_joint_accel_rad_s2: float = 1e5
     dihedral_limit_rad: float = DIHEDRAL_LIMIT_RAD
@@ -147,6 +149,8 @@ DESCRIPTIONS: dict[str, str] = {
     'max_command_horizon_s': 'last joint_command point at most this far ahead [s]',
     'max_trajectory_points': 'knots in one command and in the buffer',
     'stop_time_s': 'past the last point: decelerate to rest over this time [s]',
+    'splice_blend_s': 'a command that does not continue the current motion joins it over '
+                      'this time [s] (0: at its next point)',
     'max_joint_rate_rad_s': 'commanded and interpolated |joint rate| bound [rad/s]',
     'max_joint_accel_rad_s2': 'commanded and interpolated |joint acceleration| bound',
     'dihedral_limit_rad': 'joint limit |DI| [rad] (design box: 45 deg)',

@@ -7,7 +7,13 @@ meeting at a knot share its values, however they were obtained). Missing rates o
 are estimated by finite differences. A new command is spliced in: knots of the old one before
 the new first point are kept, and a knot with the current state is added at ``now`` when the
 segment being flown would otherwise change, so the motion stays C2 at the splice. A point at
-exactly ``now`` (within half a microsecond) sets the state there, e.g. right after a reset.
+exactly ``now`` (within half a microsecond) sets the state there, but only right after a
+reset to a pose (nothing commanded yet and no time passed since): the initial condition.
+A command that does not continue the motion it replaces (its first new knot differs from the
+old motion there by more than ``MATCH_Q_RAD``/``MATCH_QD_RAD_S``: a late command after the old
+one ran out, a trajectory replacing the sim's own gait, a stream whose timeline jumped) is
+joined to it over ``blend_s``: its knots closer than that to the junction are skipped, so the
+joints move there smoothly instead of whipping across a few milliseconds.
 Past the last knot the joints decelerate to rest over ``stop_time_s`` (another quintic) and hold.
 ``covered_until_s`` (the last knot) is what the lockstep mode may advance to.
 """
@@ -33,6 +39,10 @@ SIX_TO_SYMMETRIC: tuple[int, ...] = (0, 0, 1, 1, 2, 2)
 
 #: Times closer than this are the same instant [s].
 TIME_EPS_S = 5e-7
+
+#: A new knot "continues" the old motion when it is this close to it (position, rate).
+MATCH_Q_RAD = 1e-3
+MATCH_QD_RAD_S = 0.05
 
 #: Largest allowed difference between the left and right values of a joint.
 MIRROR_TOLERANCE = 1e-9
@@ -239,9 +249,11 @@ class TrajectoryBuffer:
     #: Samples per segment when checking the rates and accelerations of new segments.
     CHECK_SAMPLES = 9
 
-    def __init__(self, limits: TrajectoryLimits, stop_time_s: float = 0.2) -> None:
+    def __init__(self, limits: TrajectoryLimits, stop_time_s: float = 0.2,
+                 blend_s: float = 0.1) -> None:
         self.limits = limits
         self.stop_time_s = float(stop_time_s)
+        self.blend_s = float(blend_s)
         self.reset(0.0)
 
     def reset(self, now_s: float, q_rad: np.ndarray | None = None,
@@ -257,6 +269,7 @@ class TrajectoryBuffer:
         self._q, self._qd, self._qdd = row(q_rad).copy(), row(qd_rad_s).copy(), row(
             qdd_rad_s2).copy()
         self._commanded = False
+        self._settable = qd_rad_s is None  # a pose (not a motion) that a point at now may set
         self._update_stop()
 
     @property
@@ -324,6 +337,8 @@ class TrajectoryBuffer:
         survives = nxt < self._t.size and self._t[nxt] < t_first - TIME_EPS_S
         ahead = times > now_s + TIME_EPS_S
         at_now = np.abs(times - now_s) <= TIME_EPS_S
+        if self._commanded or not self._settable or abs(now_s - self._t[0]) > TIME_EPS_S:
+            at_now[:] = False  # a running motion is joined (blended), never overwritten
         take = ahead | at_now
         if survives:
             keep = np.arange(max(nxt - 1, 0), self._t.size)
@@ -334,6 +349,8 @@ class TrajectoryBuffer:
         else:
             q, qd, qdd = self.sample(now_s)
             head = (np.array([now_s]), q, qd, qdd)
+        if head[0].size and take.any() and self.blend_s > 0.0:
+            take &= self._blend_mask(command, take, float(head[0][-1]))
         new_t = np.concatenate([head[0], times[take]])
         if at_now.any():
             new_t[head[0].size] = now_s
@@ -349,6 +366,33 @@ class TrajectoryBuffer:
         self._t, self._q, self._qd, self._qdd = new_t, new_q, new_qd, new_qdd
         self._commanded = True
         self._update_stop()
+
+    def _blend_mask(self, command: JointCommand, take: np.ndarray, t_junction: float
+                    ) -> np.ndarray:
+        """Knots to keep: all if the command continues the old motion, else none within
+        ``blend_s`` after ``t_junction`` (the last knot always stays).
+
+        "Continues" compares, at the junction (or at the command's first knot if it starts
+        later), the old motion with the command's own interpolation.
+        """
+        times = command.times_s
+        t_cmp = max(t_junction, float(times[0]))
+        i = min(int(np.searchsorted(times, t_cmp, side='right')) - 1, times.size - 1)
+        if i == times.size - 1:
+            q_new, qd_new = command.q[i], command.qd[i]
+        else:
+            q1, qd1, _ = quintic_hermite(
+                np.array([t_cmp]), times[i:i + 1], times[i + 1:i + 2] - times[i:i + 1],
+                command.q[i:i + 1], command.qd[i:i + 1], command.qdd[i:i + 1],
+                command.q[i + 1:i + 2], command.qd[i + 1:i + 2], command.qdd[i + 1:i + 2])
+            q_new, qd_new = q1[0], qd1[0]
+        q_old, qd_old, _ = self.sample(t_cmp)
+        if (np.all(np.abs(q_old[0] - q_new) <= MATCH_Q_RAD)
+                and np.all(np.abs(qd_old[0] - qd_new) <= MATCH_QD_RAD_S)):
+            return np.ones_like(take)
+        keep = times >= t_junction + self.blend_s
+        keep[-1] = True
+        return keep
 
     def _check_segments(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
                         first: int) -> None:
