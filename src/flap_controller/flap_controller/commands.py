@@ -74,6 +74,7 @@ def run_flight(spec: FlightSpec) -> Path:
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64
     from std_srvs.srv import SetBool
+    from trajectory_msgs.msg import JointTrajectory
 
     from flap_msgs.msg import FlightState
     from flap_msgs.srv import ResetSimulation
@@ -160,11 +161,21 @@ def run_flight(spec: FlightSpec) -> Path:
                           not controller.running(), 30.0):
             raise RuntimeError(f'controller not up:\n{controller.log_text()[-2000:]}')
         latest['t'] = 0.0
-        if running:
-            spin_until(lambda: False, 1.0)  # first chunks in place (clock_wait_s + margin)
-            call(pause, SetBool.Request(data=False), 'resume')
         steps = list(spec.schedule)
+        chunks = {'n': 0}
+        watch = node.create_subscription(
+            JointTrajectory, '/joint_command', lambda m: chunks.update(n=chunks['n'] + 1),
+            10) if running else None
+        # the first command reaches a paused (or lockstep, waiting) simulator at t = 0, so the
+        # chunk it triggers is flown from t = 0 and not from wherever a running sim has got to
         pub.publish(Float64(data=float(steps.pop(0)[1])))
+        if running:  # resume once the controller's first chunk is out (it waits clock_wait_s)
+            if not spin_until(lambda: chunks['n'] > 0, 30.0):
+                raise RuntimeError(f'no joint_command from the controller:\n'
+                                   f'{controller.log_text()[-2000:]}')
+            node.destroy_subscription(watch)
+            spin_until(lambda: False, 0.2)  # delivered to the sim too
+            call(pause, SetBool.Request(data=False), 'resume')
         deadline = time.monotonic() + spec.wall_timeout_s
         while latest['t'] < spec.duration_s:
             if _STOP.is_set():

@@ -151,7 +151,9 @@ class ControllerNode(Node):
         except ValueError as err:  # never publish a non-finite command
             self._warn('nonfinite', f'trajectory not published: {err}')
             return
-        self.traj_pub.publish(chunk_to_trajectory(chunk, self.config.joint_names))
+        # once a /clock was seen the stamp is absolute sim time even when the plan starts at 0
+        self.traj_pub.publish(chunk_to_trajectory(chunk, self.config.joint_names,
+                                                  absolute=self._t_sim is not None))
         self.policy.sent(chunk)
 
     # -------------------------------------------------------------- commands

@@ -51,10 +51,20 @@ def msg_to_genes(msg: WingKinematics) -> np.ndarray:
         msg.outer_twist_phase], dtype=np.float64)
 
 
-def chunk_to_trajectory(chunk: TrajectoryChunk, joint_names: Sequence[str]) -> JointTrajectory:
-    """TrajectoryChunk -> JointTrajectory stamped at its start (time_from_start relative)."""
+def chunk_to_trajectory(chunk: TrajectoryChunk, joint_names: Sequence[str],
+                        absolute: bool = True) -> JointTrajectory:
+    """TrajectoryChunk -> JointTrajectory stamped at its start (time_from_start relative).
+
+    A zero ``header.stamp`` means "start now" (the JointTrajectory convention). With
+    ``absolute`` a chunk that starts at sim time 0 is stamped 1 ns instead, so that it still
+    means t = 0 when it reaches a simulator that is already running (a zero stamp arriving at
+    t = 0.05 s would shift the whole gait by 50 ms). Without ``absolute`` (no clock seen yet)
+    the stamp is the plan's start, 0 meaning now.
+    """
     traj = JointTrajectory()
     traj.header.stamp = seconds_to_time(chunk.t0_s)
+    if absolute and traj.header.stamp.sec == 0 and traj.header.stamp.nanosec == 0:
+        traj.header.stamp.nanosec = 1
     traj.joint_names = list(joint_names)
     points = []
     for k in range(chunk.time_from_start_s.size):

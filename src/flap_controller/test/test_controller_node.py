@@ -306,3 +306,21 @@ def test_simulator_reset_restarts_the_timeline(controller):
         assert 'reset' in proc.log_text()
     finally:
         sim.close()
+
+
+def test_chunk_at_time_zero_keeps_its_meaning_on_a_running_sim():
+    """Stamp 0 means "now": once a clock was seen, a plan starting at t = 0 is stamped 1 ns."""
+    from flap_controller.convert import chunk_to_trajectory, trajectory_arrays
+    from flap_controller.core.streaming import TrajectoryChunk
+
+    rel = np.arange(3) * 0.005
+    chunk = TrajectoryChunk(0.0, rel, np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3)))
+    names = ('dihedral', 'inner_twist', 'outer_twist')
+    before_clock = chunk_to_trajectory(chunk, names, absolute=False)
+    assert (before_clock.header.stamp.sec, before_clock.header.stamp.nanosec) == (0, 0)
+    running = chunk_to_trajectory(chunk, names)
+    assert (running.header.stamp.sec, running.header.stamp.nanosec) == (0, 1)
+    t0, times, *_ = trajectory_arrays(running)
+    assert np.allclose(times, rel, atol=1e-8)  # the knots stay at t = 0, 5, 10 ms
+    later = chunk_to_trajectory(TrajectoryChunk(2.5, rel, *(np.zeros((3, 3)),) * 3), names)
+    assert (later.header.stamp.sec, later.header.stamp.nanosec) == (2, 500_000_000)
