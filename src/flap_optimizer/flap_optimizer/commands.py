@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 from pathlib import Path
 from typing import Any
 
 from flap_optimizer.core.backend import Backend
 from flap_optimizer.core.config import BACKENDS, EXPERIMENTS, ExperimentConfig, load_config
+from flap_optimizer.core.runner import RunSummary
 
 LOG = logging.getLogger(__name__)
 
@@ -88,7 +90,27 @@ def resume(args: argparse.Namespace) -> int:
 
 def execute(config: ExperimentConfig, out: Path, *, resume: bool,
             namespaces: list[str] | None = None) -> int:
-    """Run (or resume) with the configured backend; print a summary per run."""
+    """Run (or resume) with the configured backend; print a summary per run.
+
+    Ctrl-C (or SIGTERM) stops the run between generations' records: exit code 130 and the
+    command that resumes it."""
+    try:
+        summaries = _run_backend(config, out, resume, namespaces)
+    except KeyboardInterrupt:
+        print(f'interrupted: every finished generation is checkpointed; continue with: '
+              f'flap resume {out}', file=sys.stderr)
+        return 130
+    for s in summaries:
+        t = s.timing.as_dict()
+        print(f'{s.directory}: {s.generations} generations, {s.evaluations} evaluations, '
+              f'front {s.front_size} points, HV {s.hypervolume:.5f}; evaluation '
+              f'{t["evaluation_s"]:.1f} s, algorithm {t["algorithm_s"]:.1f} s, '
+              f'records {t["io_s"]:.1f} s')
+    return 0
+
+
+def _run_backend(config: ExperimentConfig, out: Path, resume: bool,
+                 namespaces: list[str] | None) -> list[RunSummary]:
     from flap_optimizer.bag import write_generation_bag
     from flap_optimizer.core.experiment import run_all
 
@@ -108,10 +130,4 @@ def execute(config: ExperimentConfig, out: Path, *, resume: bool,
         from flap_optimizer.ros_backend import run_with_ros
 
         summaries = run_with_ros(config, out, resume=resume, namespaces=namespaces)
-    for s in summaries:
-        t = s.timing.as_dict()
-        print(f'{s.directory}: {s.generations} generations, {s.evaluations} evaluations, '
-              f'front {s.front_size} points, HV {s.hypervolume:.5f}; evaluation '
-              f'{t["evaluation_s"]:.1f} s, algorithm {t["algorithm_s"]:.1f} s, '
-              f'records {t["io_s"]:.1f} s')
-    return 0
+    return summaries

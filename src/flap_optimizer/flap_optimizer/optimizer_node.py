@@ -21,7 +21,7 @@ from rclpy.node import Node
 
 from flap_optimizer.core.config import ExperimentConfig, load_config
 from flap_optimizer.core.experiment import read_spec
-from flap_optimizer.ros_backend import prepare_ros_environment, run_session
+from flap_optimizer.ros_backend import init_interruptible, prepare_ros_environment, run_session
 
 
 class OptimizerNode(Node):
@@ -64,7 +64,7 @@ class OptimizerNode(Node):
 def main(args: Sequence[str] | None = None) -> int:
     """Run the optimizer node until its runs are done."""
     prepare_ros_environment()
-    rclpy.init(args=args)
+    init_interruptible(list(args) if args is not None else None)
     node: OptimizerNode | None = None
     code = 0
     try:
@@ -75,7 +75,11 @@ def main(args: Sequence[str] | None = None) -> int:
             node.get_logger().info(f'{s.directory}: {s.generations} generations, '
                                    f'HV {s.hypervolume:.5f}')
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        out = node.out_dir if node is not None else '?'
+        rclpy.logging.get_logger('optimizer').warning(
+            f'interrupted; finished generations are checkpointed: resume with resume:=true '
+            f'out_dir:={out} (or flap resume {out})')
+        code = 130
     except ValueError as err:
         rclpy.logging.get_logger('optimizer').fatal(str(err))
         code = 2

@@ -312,13 +312,34 @@ def run_session(node: Node, config: ExperimentConfig, out: Path, *, resume: bool
         session.close()
 
 
+def init_interruptible(args: list[str] | None = None) -> None:
+    """``rclpy.init`` without rclpy's signal handlers; SIGINT and SIGTERM raise
+    KeyboardInterrupt in the main thread instead.
+
+    rclpy's handler shuts the context down from under the dispatch loop (a traceback from
+    whatever rclpy call came next, and the sim instances left to the atexit hooks); this way the
+    run stops between two calls, the ``finally`` blocks stop the instances, and every generation
+    already checkpointed stays resumable.
+    """
+    import signal
+
+    from rclpy.signals import SignalHandlerOptions
+
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, interrupt)
+    signal.signal(signal.SIGTERM, interrupt)
+
+
 def run_with_ros(config: ExperimentConfig, out: Path, *, resume: bool,
                  namespaces: list[str] | None = None) -> list[RunSummary]:
     """``flap optimize --backend ros``: the optimizer node in this process."""
     owns = not rclpy.ok()
     if owns:
         prepare_ros_environment()
-        rclpy.init()
+        init_interruptible()
     node = rclpy.create_node('optimizer')
     try:
         return run_session(node, config, out, resume=resume, namespaces=namespaces)

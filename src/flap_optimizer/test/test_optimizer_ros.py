@@ -1,6 +1,5 @@
 """The ros backend: same seed -> same results as local; a killed instance loses nothing."""
 
-import importlib.util
 import os
 import subprocess
 import sys
@@ -124,8 +123,6 @@ def test_ros_backend_equals_local_and_survives_a_killed_instance(tmp_path):
 
 @pytest.mark.ros
 @pytest.mark.slow
-@pytest.mark.skipif(importlib.util.find_spec('flap_sim.sim_node') is None,
-                    reason='flap_sim.sim_node (the sim executable) is not written yet')
 def test_managed_sim_instances_equal_local(tmp_path):
     from flap_optimizer.ros_backend import run_with_ros
 
@@ -135,3 +132,94 @@ def test_managed_sim_instances_equal_local(tmp_path):
     run = tmp_path / 'ros' / 'max_speed' / 'run0'
     assert (run / 'front.csv').read_text() == (ref / 'front.csv').read_text()
     assert _strip_instance(run / 'archive.csv') == _strip_instance(ref / 'archive.csv')
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_optimizer_executable_publishes_generations_and_writes_the_run(tmp_path):
+    """The ``optimizer`` node as its own process: it starts its sim instance, publishes each
+    generation on /optimizer/generation, writes the run (= the local backend's) and exits 0."""
+    import rclpy
+    import yaml
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    from flap_msgs.msg import Generation
+    from flap_sim.orchestrator import NodeProcess, ros_environment
+
+    spec = tmp_path / 'spec.yaml'
+    spec.write_text(yaml.safe_dump(dict(SPEC, evaluation={'backend': 'ros', 'chunk_size': 2})))
+    env = ros_environment(log_dir=tmp_path / 'ros_log')
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=int(env['ROS_DOMAIN_ID']))
+    node = rclpy.create_node('optimizer_watcher', context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    seen = []
+    node.create_subscription(Generation, '/optimizer/generation', seen.append, 10)
+    optimizer = NodeProcess('optimizer', [
+        '--ros-args', '-p', f'config_file:={spec}', '-p', f'out_dir:={tmp_path / "out"}',
+        '-p', 'instances:=1'], env=env, log_path=tmp_path / 'optimizer.log')
+    try:
+        optimizer.start()
+        deadline = time.monotonic() + 180
+        while optimizer.running() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        for _ in range(20):  # messages still in flight when it exited
+            executor.spin_once(timeout_sec=0.01)
+        rc = optimizer.stop(timeout_s=10)
+    finally:
+        optimizer.stop(timeout_s=10)
+        node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown(context=ctx)
+    assert rc == 0, optimizer.log_text()[-3000:]
+    assert [m.generation for m in seen] == [1, 2, 3], optimizer.log_text()[-3000:]
+    assert all(len(m.genes) == 12 * 8 for m in seen)
+    ref = _local_reference(tmp_path)
+    run = tmp_path / 'out' / 'max_speed' / 'run0'
+    assert (run / 'front.csv').read_text() == (ref / 'front.csv').read_text()
+    assert len(read_csv_columns(run / 'archive.csv')['instance']) == 36
+
+
+def test_optimizer_executable_without_out_dir_exits_2_naming_it(tmp_path):
+    from flap_sim.orchestrator import NodeProcess, ros_environment
+
+    proc = NodeProcess('optimizer', ['--ros-args', '-p', 'config_file:=x.yaml'],
+                       env=ros_environment(log_dir=tmp_path / 'ros_log'),
+                       log_path=tmp_path / 'optimizer.log').start()
+    assert proc.process is not None
+    assert proc.process.wait(timeout=60) == 2
+    assert 'out_dir' in proc.log_text()
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_ctrl_c_stops_cleanly(tmp_path):
+    """SIGINT mid-run: exit 130 with the resume command, no traceback, no sim left running,
+    the generations done so far recorded (resuming is tested in test_optimizer_resume)."""
+    import signal
+
+    import yaml
+
+    spec = tmp_path / 'spec.yaml'
+    spec.write_text(yaml.safe_dump(dict(
+        SPEC, algorithm=dict(SPEC['algorithm'], generations=400),
+        evaluation={'backend': 'ros', 'instances': 1})))
+    out = tmp_path / 'out'
+    flap = [sys.executable, '-m', 'flap_sim.cli']
+    proc = subprocess.Popen([*flap, 'optimize', '--config', str(spec), '--out', str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    archive = out / 'max_speed' / 'run0' / 'archive.csv'
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (
+            archive.exists() and len(archive.read_text().splitlines()) > 30):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    text, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 130, text
+    assert f'flap resume {out}' in text and 'Traceback' not in text, text
+    left = subprocess.run(['pgrep', '-f', f'__ns:=/flap_{proc.pid}/'], capture_output=True,
+                          text=True)
+    assert left.stdout.strip() == '', left.stdout  # the managed sim instance was stopped
+    assert len(read_csv_columns(archive)['generation']) >= 24
