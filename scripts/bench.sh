@@ -17,4 +17,5 @@ $PY src/flap_sim/benchmarks/bench_simulator.py --repeats 5
 echo '== sim node: real-time factor, action throughput, memory'
 $PY src/flap_sim/benchmarks/bench_sim_node.py --seconds 10 --memory-seconds 60
 echo '== optimizer backends: ros vs local, 1 vs 2 instances, peak RSS at population 500'
-$PY src/flap_optimizer/benchmarks/bench_backends.py --n 96
+$PY src/flap_optimizer/benchmarks/bench_backends.py --n 500   # the paper's population
+$PY src/flap_optimizer/benchmarks/bench_backends.py --n 96 --rss-generations 1  # the demo's

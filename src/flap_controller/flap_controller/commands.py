@@ -158,14 +158,19 @@ def run_flight(spec: FlightSpec) -> Path:
         # 3. the controller (its first chunk at t = 0), then the command and the flight
         controller.start()
         if not spin_until(lambda: pub.get_subscription_count() >= 2 or
-                          not controller.running(), 30.0):
-            raise RuntimeError(f'controller not up:\n{controller.log_text()[-2000:]}')
+                          not controller.running() or not recorder.running(), 30.0) or not (
+                controller.running() and recorder.running()):
+            who = recorder if not recorder.running() else controller  # both read desired_speed
+            raise RuntimeError(f'{who.name} not up:\n{who.log_text()[-2000:]}')
         latest['t'] = 0.0
         steps = list(spec.schedule)
-        chunks = {'n': 0}
-        watch = node.create_subscription(
-            JointTrajectory, '/joint_command', lambda m: chunks.update(n=chunks['n'] + 1),
-            10) if running else None
+        chunks = {'n': 0, 't': -1.0}  # chunks seen, latest chunk start (the controller's time)
+
+        def on_chunk(msg: JointTrajectory) -> None:
+            chunks['n'] += 1
+            chunks['t'] = max(chunks['t'], msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
+
+        node.create_subscription(JointTrajectory, '/joint_command', on_chunk, 10)
         # the first command reaches a paused (or lockstep, waiting) simulator at t = 0, so the
         # chunk it triggers is flown from t = 0 and not from wherever a running sim has got to
         pub.publish(Float64(data=float(steps.pop(0)[1])))
@@ -173,7 +178,6 @@ def run_flight(spec: FlightSpec) -> Path:
             if not spin_until(lambda: chunks['n'] > 0, 30.0):
                 raise RuntimeError(f'no joint_command from the controller:\n'
                                    f'{controller.log_text()[-2000:]}')
-            node.destroy_subscription(watch)
             spin_until(lambda: False, 0.2)  # delivered to the sim too
             call(pause, SetBool.Request(data=False), 'resume')
         deadline = time.monotonic() + spec.wall_timeout_s
@@ -194,6 +198,15 @@ def run_flight(spec: FlightSpec) -> Path:
             if time.monotonic() > deadline:
                 raise RuntimeError(f'flight {spec.name}: wall timeout at sim time '
                                    f'{latest["t"]:.2f} s of {spec.duration_s} s')
+        # the controller may lag a lockstep or fast sim: pause the sim at the end, then let the
+        # controller catch up, so that what it publishes up to then (a switch's gait report)
+        # is recorded, and nothing is flown past the end meanwhile
+        call(pause, SetBool.Request(data=True), 'pause')
+        if not invalid['reason'] and not spin_until(
+                lambda: chunks['t'] >= min(latest['t'], spec.duration_s) - 0.05, 10.0):
+            LOG.warning('flight %s: the controller did not reach the end (%.2f s) within 10 s',
+                        spec.name, chunks['t'])
+        spin_until(lambda: False, 0.2)  # the recorder receives the last messages
         LOG.info('flight %s: reached sim time %.2f s', spec.name, latest['t'])
     finally:
         for p in (controller, sim, recorder):

@@ -107,6 +107,7 @@ class ControllerNode(Node):
         if self._t_sim is not None and t < self._t_sim - 1e-6:
             self._restart(t)
         self._t_sim = t
+        self._advance(t)
         if self.policy.needs_refill(self._t_sim):
             self._publish_chunk()
 
@@ -122,13 +123,20 @@ class ControllerNode(Node):
         self._last_cl_update = None
         self._last_publish_t = -math.inf
 
-    def _on_timer(self) -> None:
-        t = self.sim_time()
+    def _advance(self, t: float) -> None:
+        """Move the switch state machine to ``t``; publish a completed switch's gait.
+
+        Called on every /clock and timer tick, always before a chunk is published, so a
+        chunk stamped at t or later is never sent before the gait report due by t."""
         for old, new in self.switcher.advance(t):
             self.get_logger().info(f'switch state {old.value} -> {new.value} at t={t:.3f} s')
         report = self.switcher.pending_report(t)
         if report is not None:
             self.active_pub.publish(genes_to_msg(report))
+
+    def _on_timer(self) -> None:
+        t = self.sim_time()
+        self._advance(t)
         if self.config.closed_loop:
             self._closed_loop_step(t)
         # re-send every period while simulation time moves (a paused or waiting simulator

@@ -58,10 +58,11 @@ def test_fly_schedule_then_bag_analyze(tmp_path, model_path, mode):
     assert flap_main(['bag-analyze', str(bag), '--out', str(again), '--window', '0.5']) == 0
     with open(again / 'transitions.csv') as fh:
         rows2 = list(csv.DictReader(fh))
-    # bag-analyze takes the command times recorded in the bag (>= the nominal schedule times)
+    # bag-analyze takes the command times recorded in the bag (>= the nominal schedule times,
+    # less a few /clock periods by which the recorder's clock may lag the publisher's)
     assert [r['desired_mps'] for r in rows2] == [r['desired_mps'] for r in rows]
     for a, b in zip(rows, rows2, strict=True):
-        assert float(b['t_command_s']) >= float(a['t_command_s']) - 1e-9
+        assert float(b['t_command_s']) >= float(a['t_command_s']) - 0.05
         assert abs(float(a['mean_mps']) - float(b['mean_mps'])) < 1.0
 
 
