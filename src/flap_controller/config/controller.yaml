@@ -14,10 +14,10 @@ controller:
     clock_wait_s: 0.5           # use_sim_time: wall wait for the first /clock before streaming
     six_joints: false           # command left_*/right_* joints instead of the 3 symmetric ones
     closed_loop: false          # PI correction of the model input speed
-    kp: 0.3                     # PI proportional gain [0, 10]
-    ki: 0.1                     # PI integral gain, 1/s [0, 10]
+    kp: 0.0                     # PI proportional gain [0, 10] (slow integral only: see README)
+    ki: 0.02                    # PI integral gain, 1/s [0, 10]
     max_correction_mps: 5.0     # |correction| bound (anti-windup clamps the integral too)
-    closed_loop_wingbeats: 6    # wingbeats per measurement and between corrections [1, 100]
+    closed_loop_wingbeats: 20   # wingbeats per measurement and between corrections [1, 100]
     closed_loop_deadband_mps: 0.05  # smaller model-speed changes do not trigger a switch
     speed_source: flight_state  # flight_state (FlightState vx) | odom (twist.linear.x)
     warn_throttle_s: 2.0        # repeated bad-input warnings at most this often

@@ -53,7 +53,11 @@ class ControllerConfig:
     closed_loop : bool
         PI correction of the model input speed from the measured speed.
     kp, ki : float
-        PI gains (per m/s of error; ki per second).
+        PI gains (per m/s of error; ki per second). The defaults are a slow integral: the
+        aircraft's longitudinal motion is lightly damped (tens of seconds), and each correction
+        is a gait switch, so a fast loop excites it (measured with the demo model, 120 s
+        flights: kp 0.3, ki 0.1 over 6 wingbeats gave 14 % error at 11 m/s and a crash at 10;
+        kp 0, ki 0.02 over 20 wingbeats gives 0.1-0.5 % at 11-15 m/s).
     max_correction_mps : float
         Bound on the correction added to the desired speed.
     closed_loop_wingbeats : int
@@ -78,10 +82,10 @@ class ControllerConfig:
     clock_wait_s: float = 0.5
     six_joints: bool = False
     closed_loop: bool = False
-    kp: float = 0.3
-    ki: float = 0.1
+    kp: float = 0.0
+    ki: float = 0.02
     max_correction_mps: float = 5.0
-    closed_loop_wingbeats: int = 6
+    closed_loop_wingbeats: int = 20
     closed_loop_deadband_mps: float = 0.05
     speed_source: str = 'flight_state'
     warn_throttle_s: float = 2.0
