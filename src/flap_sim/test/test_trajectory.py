@@ -161,6 +161,34 @@ def test_streamed_chunks_equal_one_long_command():
         np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9)
 
 
+def test_stream_motion_does_not_depend_on_when_chunks_arrive():
+    """Chunks on one knot grid, spliced at arbitrary instants inside segments and planned from
+    a lagging clock, fly bit for bit the motion of one long command."""
+    grid = np.arange(0, 401) * 0.005
+    states = [joint_angles(GENES, t) for t in grid]
+
+    def chunk(k0, n, now):
+        rows = states[k0:k0 + n]
+        return parse_command(SYMMETRIC_JOINT_NAMES, float(grid[k0]), np.arange(n) * 0.005,
+                             [list(r[0]) for r in rows], [list(r[1]) for r in rows],
+                             [list(r[2]) for r in rows], now, LIMITS)
+
+    whole = TrajectoryBuffer(LIMITS)
+    whole.insert(chunk(0, 401, 0.0), 0.0)
+    streamed = TrajectoryBuffer(LIMITS)
+    streamed.insert(chunk(0, 101, 0.0), 0.0)
+    rng = np.random.default_rng(3)
+    now = 0.0
+    while now < 1.4:
+        now += float(rng.uniform(0.01, 0.2))
+        k0 = max(int(np.floor(now / 0.005)) - int(rng.integers(0, 4)), 0)  # a lagging clock
+        streamed.insert(chunk(k0, 101, now), now)
+        t = np.linspace(now, now + 0.2, 97)
+        for a, b in zip(whole.sample(t), streamed.sample(t), strict=True):
+            np.testing.assert_array_equal(a, b)
+        streamed.prune(now)
+
+
 def test_splice_keeps_the_current_state_continuous():
     buf = TrajectoryBuffer(LIMITS)
     buf.insert(gait_command(0.0, 2.0, 0.01, 0.0), 0.0)

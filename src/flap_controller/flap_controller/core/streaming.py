@@ -45,10 +45,12 @@ def plan_chunk(switcher: KinematicsSwitcher, t_now_s: float, dt_s: float, horizo
     ValueError
         If any sample is non-finite (never published).
     """
-    t0 = math.floor(t_now_s / dt_s + 1e-9) * dt_s
+    k0 = math.floor(t_now_s / dt_s + 1e-9)
+    t0 = k0 * dt_s
     n = int(math.ceil(horizon_s / dt_s - 1e-9)) + 1
     rel = np.arange(n) * dt_s
-    q, qd, qdd = switcher.sample(t0 + rel)
+    # sampled at (k0 + i) dt, not t0 + i dt: every chunk gives knot k exactly the same values
+    q, qd, qdd = switcher.sample((k0 + np.arange(n)) * dt_s)
     q = np.clip(q, -JOINT_LIMIT_RAD, JOINT_LIMIT_RAD)
     if six_joints:
         q, qd, qdd = (np.hstack([a, a]) for a in (q, qd, qdd))

@@ -6,7 +6,10 @@ rate and acceleration at both ends, so q, qd and qdd are continuous everywhere (
 meeting at a knot share its values, however they were obtained). Missing rates or accelerations
 are estimated by finite differences. A new command is spliced in: knots of the old one before
 the new first point are kept, and a knot with the current state is added at ``now`` when the
-segment being flown would otherwise change, so the motion stays C2 at the splice. A point at
+segment being flown would otherwise change, so the motion stays C2 at the splice; a command
+that re-sends that segment's two knots unchanged leaves it untouched. With knot times snapped to
+whole nanoseconds, a stream of chunks sampled on one grid then flies exactly the same motion
+whenever its chunks arrive. A point at
 exactly ``now`` (within half a microsecond) sets the state there, but only right after a
 reset to a pose (nothing commanded yet and no time passed since): the initial condition.
 A command that does not continue the motion it replaces (its first new knot differs from the
@@ -162,7 +165,9 @@ def parse_command(joint_names: Sequence[str], stamp_s: float, times_from_start_s
         raise TrajectoryError(
             f'header.stamp={base:.6f} s is {now_s - base:.3f} s in the past; allowed at most '
             f'{limits.max_age_s:g} s (sim time now {now_s:.6f} s; stamp 0 means now)')
-    times = base + tfs
+    # whole nanoseconds (the message's time resolution): the same knot re-sent in another
+    # chunk (another stamp, another offset) gets exactly the same time
+    times = np.round((base + tfs) * 1e9) * 1e-9
     if times[-1] <= now_s + TIME_EPS_S:
         raise TrajectoryError(
             f'points: the last point (t={times[-1]:.6f} s) is not after sim time now '
@@ -346,6 +351,12 @@ class TrajectoryBuffer:
             head = (self._t[keep], self._q[keep], self._qd[keep], self._qdd[keep])
         elif at_now.any():
             head = (np.empty(0), np.empty((0, 3)), np.empty((0, 3)), np.empty((0, 3)))
+        elif self._resends_segment(command, nxt):
+            # the command repeats the segment being flown: keep it as it is (no knot at now),
+            # so a stream gives the same motion whenever its chunks arrive
+            i = nxt - 1
+            head = (self._t[i:i + 1], self._q[i:i + 1], self._qd[i:i + 1], self._qdd[i:i + 1])
+            take = times > self._t[i] + TIME_EPS_S
         else:
             q, qd, qdd = self.sample(now_s)
             head = (np.array([now_s]), q, qd, qdd)
@@ -366,6 +377,20 @@ class TrajectoryBuffer:
         self._t, self._q, self._qd, self._qdd = new_t, new_q, new_qd, new_qdd
         self._commanded = True
         self._update_stop()
+
+    def _resends_segment(self, command: JointCommand, nxt: int) -> bool:
+        """True if ``command`` has both knots of the segment ending at knot ``nxt``, equal."""
+        if nxt == 0 or nxt >= self._t.size:
+            return False
+        for i in (nxt - 1, nxt):
+            j = int(np.searchsorted(command.times_s, self._t[i] - TIME_EPS_S))
+            if j >= command.times_s.size or abs(command.times_s[j] - self._t[i]) > TIME_EPS_S:
+                return False
+            for new, old in ((command.q, self._q), (command.qd, self._qd),
+                             (command.qdd, self._qdd)):
+                if not np.array_equal(new[j], old[i]):
+                    return False
+        return True
 
     def _blend_mask(self, command: JointCommand, take: np.ndarray, t_junction: float
                     ) -> np.ndarray:
