@@ -284,7 +284,8 @@ def cmd_fly(args: argparse.Namespace) -> int:
         v = spec.schedule[0][1]
         series = analysis.load_flight(bag)
         flights.append((v, series))
-        rows.append(analysis.speed_row(series, v, args.window, note=spec.note))
+        rows.append(analysis.speed_row(series, v, args.window, note=spec.note,
+                                       t_end_s=spec.duration_s))
     analysis.write_speed_table(rows, out)
     analysis.plot_speed_traces(flights, out / 'speed_traces.png')
     print((out / 'speed_table.md').read_text(), end='')
@@ -314,7 +315,7 @@ def cmd_bag_analyze(args: argparse.Namespace) -> int:
         commands[0][1] if commands else None)
     if desired is None:
         raise ValueError('no desired_speed in the bag: pass --desired')
-    row = analysis.speed_row(series, desired, args.window)
+    row = analysis.speed_row(series, desired, args.window, t_end_s=args.end)
     analysis.write_speed_table([row], out)
     analysis.plot_speed_traces([(desired, series)], out / 'speed_traces.png')
     print((out / 'speed_table.md').read_text(), end='')
@@ -352,5 +353,8 @@ def register_bag_analyze(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument('--window', type=float, default=20.0, help='steady window, s (whole beats)')
     p.add_argument('--band', type=float, default=0.05, help='settling band (fraction)')
     p.add_argument('--desired', type=float, default=None, help='desired speed if not recorded')
+    p.add_argument('--end', type=float, default=None,
+                   help='sim time the steady window ends at (flap fly: the --duration); '
+                        'default the last sample')
     p.add_argument('--schedule', default=None, help='override the recorded commands')
     p.set_defaults(func=cmd_bag_analyze)

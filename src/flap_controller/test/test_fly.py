@@ -81,7 +81,8 @@ def test_fly_speed_table_parallel(tmp_path, model_path):
     assert (out / 'speed_traces.png').stat().st_size > 0
     one = tmp_path / 'one'
     bag = out / 'flights' / 'v20' / 'bag'
-    assert flap_main(['bag-analyze', str(bag), '--out', str(one), '--window', '1']) == 0
+    assert flap_main(['bag-analyze', str(bag), '--out', str(one), '--window', '1',
+                      '--end', '2']) == 0  # fly's window ends at the duration
     assert (one / 'speed_table.csv').read_text().splitlines()[1] == \
         (out / 'speed_table.csv').read_text().splitlines()[2]
 

@@ -80,6 +80,7 @@ from flap_sim.core.trajectory import (
 from flap_sim.ros_util import in_worker, run_node
 
 TICK_WALL_BUDGET_S = 0.05
+STATE_DEPTH = 2000
 SERVICE_QOS = QoSProfile(depth=100)
 MAX_STEP_SERVICE_STEPS = 1_000_000
 
@@ -133,9 +134,11 @@ class SimNode(Node):
         self.pub_clock = self.pub_odom = self.pub_joints = self.pub_state = None
         if cfg.publish_state:
             self.pub_clock = self.create_publisher(Clock, '/clock', 10)
-            self.pub_odom = self.create_publisher(Odometry, 'odom', 10)
-            self.pub_joints = self.create_publisher(JointState, 'joint_states', 10)
-            self.pub_state = self.create_publisher(FlightState, 'flight_state', 100)
+            # deep histories: in fast and lockstep modes a state topic bursts at 30-40x real
+            # time, and a reliable writer drops what a slower reader (a recorder) has not acked
+            self.pub_odom = self.create_publisher(Odometry, 'odom', STATE_DEPTH)
+            self.pub_joints = self.create_publisher(JointState, 'joint_states', STATE_DEPTH)
+            self.pub_state = self.create_publisher(FlightState, 'flight_state', STATE_DEPTH)
         self.create_subscription(JointTrajectory, 'joint_command', self.joint_command_callback,
                                  100)
         self.create_subscription(WingKinematics, 'wing_kinematics',

@@ -150,9 +150,15 @@ class SpeedRow:
 
 
 def speed_row(series: FlightSeries, desired_mps: float | None, window_s: float,
-              note: str = '') -> SpeedRow:
-    """The speed-table line of one constant-command flight (window of whole wingbeats)."""
-    t_end = float(series.t_s[-1])
+              note: str = '', t_end_s: float | None = None) -> SpeedRow:
+    """The speed-table line of one constant-command flight (window of whole wingbeats).
+
+    The window ends at ``t_end_s`` (the flight's nominal duration) or, without it or past the
+    recording, at the last sample: a sim in fast or lockstep mode runs a little past the
+    duration before it is paused, by an amount that varies from run to run.
+    """
+    t_end = float(series.t_s[-1]) if t_end_s is None else min(float(t_end_s),
+                                                               float(series.t_s[-1]))
     desired = series.desired_at(t_end) if desired_mps is None else desired_mps
     stats = window_stats(series, t_end, window_s)
     err = abs(stats.mean_mps - desired) / desired * 100.0 if desired > 0 else math.nan
