@@ -157,10 +157,13 @@ def speed_row(series: FlightSeries, desired_mps: float | None, window_s: float,
     recording, at the last sample: a sim in fast or lockstep mode runs a little past the
     duration before it is paused, by an amount that varies from run to run.
     """
-    t_end = float(series.t_s[-1]) if t_end_s is None else min(float(t_end_s),
-                                                               float(series.t_s[-1]))
-    desired = series.desired_at(t_end) if desired_mps is None else desired_mps
+    t_last = float(series.t_s[-1])
+    t_end = t_last if t_end_s is None else min(float(t_end_s), t_last)
     stats = window_stats(series, t_end, window_s)
+    if not math.isfinite(stats.mean_mps) and t_end < t_last:  # nothing recorded before t_end_s
+        t_end = t_last
+        stats = window_stats(series, t_end, window_s)
+    desired = series.desired_at(t_end) if desired_mps is None else desired_mps
     err = abs(stats.mean_mps - desired) / desired * 100.0 if desired > 0 else math.nan
     if t_end < window_s and not note:
         note = f'flight shorter than the window ({t_end:.1f} s < {window_s:g} s)'
