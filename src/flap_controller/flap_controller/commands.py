@@ -132,8 +132,14 @@ def run_flight(spec: FlightSpec) -> Path:
     procs = [recorder, sim, controller]
 
     def call(client, request, what: str) -> None:  # type: ignore[no-untyped-def]
-        future = client.call_async(request)
-        if not spin_until(future.done, 30.0) or not future.result().success:
+        # pause and reset are idempotent: a request whose response is lost (a service client
+        # used right after discovery can miss it) is sent again, up to 6 times in 30 s
+        for _ in range(6):
+            future = client.call_async(request)
+            if spin_until(future.done, 5.0):
+                break
+            client.remove_pending_request(future)
+        if not future.done() or not future.result().success:
             raise RuntimeError(f'sim {what} failed: {future.result()}')
 
     try:
