@@ -79,6 +79,7 @@ def run_flight(spec: FlightSpec) -> Path:
     from flap_msgs.msg import FlightState
     from flap_msgs.srv import ResetSimulation
     from flap_sim.orchestrator import NodeProcess, ros_environment, wait_until
+    from flap_sim.ros_util import until_answered
 
     spec.out_dir.mkdir(parents=True, exist_ok=True)
     logs = spec.out_dir / 'logs'
@@ -132,15 +133,16 @@ def run_flight(spec: FlightSpec) -> Path:
     procs = [recorder, sim, controller]
 
     def call(client, request, what: str) -> None:  # type: ignore[no-untyped-def]
-        # pause and reset are idempotent: a request whose response is lost (a service client
-        # used right after discovery can miss it) is sent again, up to 6 times in 30 s
-        for _ in range(6):
-            future = client.call_async(request)
-            if spin_until(future.done, 5.0):
-                break
-            client.remove_pending_request(future)
-        if not future.done() or not future.result().success:
-            raise RuntimeError(f'sim {what} failed: {future.result()}')
+        # pause and reset are idempotent: a request whose response is lost (right after
+        # discovery, see flap_sim.ros_util) is sent again, every 5 s for up to 30 s
+        try:
+            response = until_answered(lambda: client.call_async(request), spin_until,
+                                      f'sim {what}', timeout_s=30.0, attempt_s=5.0,
+                                      forget=client.remove_pending_request)
+        except TimeoutError as err:
+            raise RuntimeError(str(err)) from None
+        if not response.success:
+            raise RuntimeError(f'sim {what} failed: {response.message}')
 
     try:
         # 1. the sim, paused at once and reset: the recorded flight starts at t = 0, level at

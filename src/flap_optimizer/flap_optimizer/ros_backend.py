@@ -39,7 +39,8 @@ from flap_optimizer.core.backend import Evaluated, cpu_count
 from flap_optimizer.core.config import ExperimentConfig
 from flap_optimizer.core.runner import RunSummary
 from flap_sim.core.protocol import EvaluationProtocol, EvaluationResult
-from flap_sim.orchestrator import NodeProcess, ros_environment
+from flap_sim.orchestrator import NodeProcess, ros_environment, wait_until
+from flap_sim.ros_util import probe_action
 
 LOG = logging.getLogger(__name__)
 #: How long an in-flight instance's action server may be missing before its goal fails.
@@ -113,8 +114,23 @@ class RosBackend:
                     raise RuntimeError(f'sim instance {inst.namespace} has no evaluate action '
                                        f'server after {timeout_s:.0f} s')
                 inst.client.wait_for_server(timeout_sec=0.2)
+        # one empty goal per instance, sent until answered: a response the server sends before
+        # it has matched this client is lost (flap_sim.ros_util), and a lost goal response
+        # would stall that instance's first chunk until goal_timeout_s
+        probe = EvaluateKinematics.Goal(individuals=[],
+                                        protocol=protocol_to_msg(EvaluationProtocol()))
+        for inst in self.instances:
+            probe_action(self._in_executor, inst.client, probe, wait_until,
+                         f'sim instance {inst.namespace}', timeout_s=self.goal_timeout_s)
         LOG.info('%d sim instances ready: %s', len(self.instances),
                  ', '.join(i.namespace for i in self.instances))
+
+    def _in_executor(self, fn: Any, *args: Any) -> Any:
+        """``fn(*args)`` run on the executor thread (rclpy's ActionClient is not thread-safe)."""
+        task = self.executor.create_task(fn, *args)
+        if not wait_until(task.done, 30.0):
+            raise RuntimeError(f'the executor did not run {fn}')
+        return task.result()
 
     def alive(self) -> list[Instance]:
         """Instances still in service."""

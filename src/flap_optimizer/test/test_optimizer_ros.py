@@ -32,7 +32,7 @@ from flap_optimizer.convert import MSG_FIELDS
 STATUS = {'ok': 0, 'not_level': 1, 'invalid': 2}
 def execute(handle):
     g = handle.request
-    genes = np.array([[getattr(k, f) for f in MSG_FIELDS] for k in g.individuals])
+    genes = np.array([[getattr(k, f) for f in MSG_FIELDS] for k in g.individuals]).reshape(-1, 8)
     p = g.protocol
     proto = EvaluationProtocol(p.duration, p.window, p.dt, p.initial_speed, p.altitude_band)
     time.sleep(float(sys.argv[2]))

@@ -120,6 +120,7 @@ def bench_throughput(obs: Observer, sizes: tuple[int, ...]) -> dict[str, float]:
     from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER
     from flap_sim.core.protocol import EvaluationProtocol
     from flap_sim.orchestrator import wait_until
+    from flap_sim.ros_util import probe_action
 
     rng = np.random.default_rng(3)
     protocol = EvaluationProtocol()
@@ -138,7 +139,10 @@ def bench_throughput(obs: Observer, sizes: tuple[int, ...]) -> dict[str, float]:
                 protocol=convert.protocol_to_msg(protocol if n > 2 else EvaluationProtocol(
                     duration_s=0.1, window_s=0.05)))
             node_s = local_s = float('inf')
-            for _ in range(1 if n == 2 else 2):  # best of two, alternating (shared machine)
+            if n == 2:  # warm-up (numba load) of the node, sent until answered (ros_util)
+                probe_action(obs.run, client, goal, wait_until, 'evaluate warm-up')
+                continue
+            for _ in range(2):  # best of two, alternating (shared machine)
                 start = time.perf_counter()
                 future = obs.run(client.send_goal_async, goal)
                 if not wait_until(future.done, 600) or not future.result().accepted:
@@ -147,13 +151,9 @@ def bench_throughput(obs: Observer, sizes: tuple[int, ...]) -> dict[str, float]:
                 if not wait_until(result.done, 3600):
                     raise RuntimeError('evaluate goal: no result')
                 node_s = min(node_s, time.perf_counter() - start)
-                if n == 2:
-                    break  # warm-up (numba load) of the node
                 start = time.perf_counter()
                 evaluate_batch(genes, protocol, threads=1)
                 local_s = min(local_s, time.perf_counter() - start)
-            if n == 2:
-                continue
             out[f'action_evals_per_s_{n}'] = n / node_s
             out[f'inprocess_evals_per_s_{n}'] = n / local_s
             out[f'throughput_ratio_{n}'] = local_s / node_s

@@ -6,10 +6,18 @@ rclpy's MultiThreadedExecutor: in the Jazzy wheels (rclpy 7.1.6) it re-submits e
 that a pool thread has not started yet (ros2/rclpy#1452, fixed upstream in #1547), so its spin
 thread busy-loops holding the GIL; measured here, the realtime sim then used 33-96 % of a core
 and fell 100-350 ms behind wall time, long enough for a joint trajectory to run out.
+
+Service and action clients first make a request until it is answered (``until_answered``,
+``probe_action``): right after discovery a server can receive a request before it has matched
+the client's response reader; Fast DDS then waits 100 ms and drops the response (the server
+logs "failed to send response (timeout): client will not receive response") and the call
+never completes. Once one answer has arrived the server has matched the reader for good, so
+only the first request of a client needs to be idempotent and repeatable.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
@@ -41,6 +49,52 @@ def in_worker(node: Node, pool: ThreadPoolExecutor, fn: Callable[..., Any], *arg
 
     pool.submit(work)
     return future
+
+
+#: ``wait(predicate, timeout_s) -> bool``: True once ``predicate()`` holds (spinning as needed).
+Wait = Callable[[Callable[[], bool], float], bool]
+
+
+def until_answered(send: Callable[[], Future], wait: Wait, what: str, *,
+                   timeout_s: float = 60.0, attempt_s: float = 2.0,
+                   forget: Callable[[Future], None] | None = None) -> Any:
+    """Make the (idempotent) request ``send()`` until one is answered; return the answer.
+
+    Each attempt waits ``attempt_s``; an unanswered one is dropped with ``forget`` (e.g. a
+    client's ``remove_pending_request``). Raises ``TimeoutError`` naming ``what`` after
+    ``timeout_s``.
+    """
+    deadline = time.monotonic() + timeout_s
+    tries = 0
+    while True:
+        tries += 1
+        future = send()
+        left = deadline - time.monotonic()
+        if wait(future.done, max(0.0, min(attempt_s, left))):
+            return future.result()
+        if forget is not None:
+            forget(future)
+        if time.monotonic() >= deadline:
+            raise TimeoutError(f'{what}: no answer to {tries} requests in {timeout_s:g} s')
+
+
+def probe_action(submit: Callable[..., Future], client: Any, goal: Any, wait: Wait, what: str,
+                 *, timeout_s: float = 300.0, attempt_s: float = 2.0,
+                 result_attempt_s: float = 30.0) -> Any:
+    """Send ``goal`` until accepted, then ask for its result until answered; return the result.
+
+    ``goal`` must be harmless to run more than once. ``submit(fn, *args)`` calls ``fn`` where
+    the client may be used (rclpy's ActionClient is not thread-safe) and returns its return
+    value, a Future. Afterwards the server answers this client's goal and result requests.
+    """
+    deadline = time.monotonic() + timeout_s
+    handle = until_answered(lambda: submit(client.send_goal_async, goal), wait,
+                            f'{what}: goal', timeout_s=timeout_s, attempt_s=attempt_s)
+    if handle is None or not handle.accepted:
+        raise RuntimeError(f'{what}: probe goal rejected')
+    return until_answered(lambda: submit(handle.get_result_async), wait, f'{what}: result',
+                          timeout_s=max(1.0, deadline - time.monotonic()),
+                          attempt_s=result_attempt_s)
 
 
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None,

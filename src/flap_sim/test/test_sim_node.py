@@ -38,6 +38,7 @@ from flap_sim.core.batch import evaluate_batch  # noqa: E402
 from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER, joint_angles  # noqa: E402
 from flap_sim.core.protocol import EvaluationProtocol  # noqa: E402
 from flap_sim.orchestrator import NodeProcess, ros_environment, wait_until  # noqa: E402
+from flap_sim.ros_util import probe_action, until_answered  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -108,6 +109,9 @@ class Instance:
         return callback
 
     def wait_ready(self, timeout_s: float = 30.0) -> None:
+        """Discovered, and every service and the action answered once (see flap_sim.ros_util:
+        until then a response can be lost). The probes are harmless at start: reset, resume,
+        step 0, a tiny evaluation."""
         assert self.reset_client.wait_for_service(timeout_sec=timeout_s), 'reset service'
         assert self.step_client.wait_for_service(timeout_sec=timeout_s)
         assert self.pause_client.wait_for_service(timeout_sec=timeout_s)
@@ -116,19 +120,23 @@ class Instance:
                           and self.kin.get_subscription_count() > 0, timeout_s)
         assert wait_until(lambda: self.harness.node.count_publishers(
             f'{self.ns}/flight_state') > 0, timeout_s)
+        assert self.reset().success
+        self.call(self.pause_client, SetBool.Request(data=False), tries=10)
+        self.call(self.step_client, StepSimulation.Request(steps=0), tries=10)
+        assert self.params.wait_for_services(timeout_sec=timeout_s)
+        until_answered(lambda: self.params.get_parameters(['mode']), wait_until,
+                       f'{self.ns} parameters', timeout_s=timeout_s)
+        warm_up(self)
 
     def call(self, client, request, timeout_s: float = 30.0, tries: int = 1):
-        """Call a service; idempotent ones may retry (a response sent before the DDS response
-        reader matched is lost: a known race right after discovery)."""
-        for _ in range(tries):
-            future = client.call_async(request)
-            if wait_until(future.done, timeout_s / tries):
-                return future.result()
-        raise AssertionError(f'{client.srv_name} timed out')
+        """Call a service; only idempotent requests may be tried more than once."""
+        return until_answered(lambda: client.call_async(request), wait_until, client.srv_name,
+                              timeout_s=timeout_s, attempt_s=timeout_s / tries,
+                              forget=client.remove_pending_request)
 
     def reset(self, speed: float = 0.0):
         return self.call(self.reset_client, ResetSimulation.Request(initial_speed=speed),
-                         tries=3)
+                         tries=10)
 
     def latest_time(self) -> float:
         return stamp_s(self.states[-1]) if self.states else -1.0
@@ -190,10 +198,15 @@ def start_sim(ns: str, *params: str) -> NodeProcess:
 
 
 def warm_up(inst: Instance) -> None:
-    """One tiny evaluation, so that numba's compilation (when its cache is stale) is done."""
-    result, _ = inst.evaluate(GAIT[None, :], EvaluationProtocol(duration_s=0.1, window_s=0.05),
-                              timeout_s=240.0)
-    assert result is not None and result.status == 4
+    """One tiny evaluation, sent until answered (so that the action's goal and result
+    responses reach the test), which also waits out numba's compilation when its cache is
+    stale."""
+    goal = EvaluateKinematics.Goal(
+        individuals=[convert.genes_to_kinematics(GAIT)],
+        protocol=convert.protocol_to_msg(EvaluationProtocol(duration_s=0.1, window_s=0.05)))
+    result = probe_action(inst.harness.run, inst.action, goal, wait_until, f'{inst.ns} evaluate',
+                          timeout_s=300.0)
+    assert result.status == 4
 
 
 def gait_trajectory(genes, t0: float, t1: float, spacing: float = 0.01,
@@ -225,7 +238,6 @@ def lock(harness):
     try:
         inst = Instance(harness, '/lock')
         inst.wait_ready()
-        warm_up(inst)
         inst.proc = proc
         yield inst
         assert proc.running(), proc.log_text()[-2000:]
@@ -592,7 +604,6 @@ def test_fuzz_every_input_node_survives_and_never_publishes_non_finite(harness):
     try:
         fz = Instance(harness, '/fuzz')
         fz.wait_ready()
-        warm_up(fz)
         for _ in range(0, n, 50):  # topics, in bursts so that the node's queues keep up
             for _ in range(50):
                 fz.cmd.publish(_random_trajectory(rng))
