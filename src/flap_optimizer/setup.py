@@ -31,6 +31,7 @@ setup(
             'resume = flap_optimizer.commands:register_resume',
             'analyze = flap_optimizer.innovization.cli:register_analyze',
             'baseline = flap_optimizer.innovization.cli:register_baseline',
+            'extend = flap_optimizer.innovization.cli:register_extend',
         ],
     },
 )

@@ -3,8 +3,10 @@
 It reads only files the earlier stages wrote (no ROS): ``optimize/`` (run directories with
 ``run.json``, ``archive.csv``, ``hypervolume.png``), ``analysis/`` (``summary.json``, figures,
 ``coefficients.md``), ``fly/`` (``speed_table.csv``, ``speed_traces.png``), ``transitions/``
-(``transitions.png`` and its tables) and, when present, ``baseline/``. A stage that is missing
-is named in the report rather than silently skipped.
+(``transitions.png`` and its tables) and, when present, ``baseline/``, ``extend/``
+(``extension.csv``) and ``model/`` (the analysis of the extended front, whose ``model.yaml``
+the flights use). A stage that is missing is named in the report rather than silently
+skipped.
 """
 
 from __future__ import annotations
@@ -162,16 +164,51 @@ def _analysis_section(lines: list[str], out: Path, root: Path) -> None:
                              f"| {row.get('evaluations')} | {row.get('verdict')} |")
             lines.append('')
         _image(lines, out, baseline / 'baseline.png', 'Single-objective baseline vs the front')
+    _extension_section(lines, out, root)
+
+
+def _extension_section(lines: list[str], out: Path, root: Path) -> None:
+    rows = _read_csv(root / 'extend' / 'extension.csv')
+    if not rows:
+        return
+    lines.append('### Front extension: minimum-power searches beyond the ends of the front')
+    lines.append('')
+    lines.append('Not in the paper. From each end of the NSGA-II front outwards, one target '
+                 'speed at a time, a GA minimizes power with the speed held within 0.25 m/s '
+                 'and level flight required, starting from the nearest gaits already found; '
+                 "the controller's model is then fitted over the front with these points "
+                 '(`model/`), so that it covers the desired speeds instead of clamping them.')
+    lines.append('')
+    lines.append('| branch | target m/s | found | speed m/s | power W | evaluations |')
+    lines.append('|---|---|---|---|---|---|')
+    for row in rows:
+        lines.append(f"| {row.get('experiment')} | {_fmt(row.get('target_mps'))} "
+                     f"| {row.get('found')} | {_fmt(row.get('speed_mps'))} "
+                     f"| {_fmt(row.get('power_w'))} | {row.get('evaluations')} |")
+    lines.append('')
+    summary = _read_json(root / 'model' / 'summary.json')
+    if summary:
+        lines.append(f"Extended front: {summary.get('n_points', '–')} points, "
+                     f"{_fmt(summary.get('speed_min_mps'))} – "
+                     f"{_fmt(summary.get('speed_max_mps'))} m/s.")
+        lines.append('')
+    _image(lines, out, root / 'model' / 'front.png', 'Extended front')
+    _image(lines, out, root / 'model' / 'parameters.png',
+           "Parameters against speed over the extended front (the controller's model)")
 
 
 def _flight_section(lines: list[str], out: Path, root: Path) -> None:
     fly = root / 'fly'
     lines.append('## 3. Open-loop controller at constant desired speed (paper Fig. 3)')
     lines.append('')
-    domain = _model_domain(root / 'analysis' / 'model.yaml')
+    model = root / 'model' / 'model.yaml'
+    if not model.is_file():
+        model = root / 'analysis' / 'model.yaml'
+    domain = _model_domain(model)
     if domain:
-        lines.append(f'The speed model is valid over {domain[0]:.2f} – {domain[1]:.2f} m/s (the '
-                     'speed range of the merged front); the controller clamps a desired speed '
+        lines.append(f'The flights use `{model.parent.name}/model.yaml`, valid over '
+                     f'{domain[0]:.2f} – {domain[1]:.2f} m/s (the '
+                     'speed range of its front); the controller clamps a desired speed '
                      'outside it to the nearest end, with a warning, so those rows measure the '
                      'clamped gait.')
         lines.append('')

@@ -46,3 +46,23 @@ def test_report_puts_every_table_beside_the_paper(tmp_path):
 def test_report_of_a_missing_directory_is_a_clear_error(tmp_path):
     with pytest.raises(ValueError, match='does not exist'):
         write_report(tmp_path / 'nope')
+
+
+def test_report_shows_the_front_extension_and_flies_its_model(tmp_path):
+    _pipeline(tmp_path)
+    ext = tmp_path / 'extend'
+    ext.mkdir()
+    (ext / 'extension.csv').write_text(
+        'experiment,target_mps,found,speed_mps,power_w,evaluations,feasible_evaluations\n'
+        'max_speed,25.0,True,24.9,330.5,960,12\nmin_speed,8.0,False,,,960,0\n')
+    model = tmp_path / 'model'
+    model.mkdir()
+    (model / 'summary.json').write_text(json.dumps({'n_points': 52, 'speed_min_mps': 8.1,
+                                                    'speed_max_mps': 24.9}))
+    (model / 'model.yaml').write_text('speed_domain_mps: [8.1, 24.9]\n')
+    text = write_report(tmp_path).read_text()
+    assert '| max_speed | 25.00 | True | 24.90 | 330.50 | 960 |' in text
+    assert '| min_speed | 8.00 | False | – | – | 960 |' in text
+    assert 'Extended front: 52 points, 8.10 – 24.90 m/s.' in text
+    assert '`model/model.yaml`, valid over 8.10 – 24.90 m/s' in text
+    assert 'nan' not in text.lower()

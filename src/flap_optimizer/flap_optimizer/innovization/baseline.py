@@ -77,6 +77,8 @@ class BaselineResult:
     feasible_evaluations: int
     verdict: str = 'no front'
     extra: dict[str, Any] = field(default_factory=dict)
+    #: (pop, 8) genes of the GA's final population (a continuation's next start), if run
+    population: np.ndarray | None = field(default=None, repr=False)
 
     def as_row(self) -> dict[str, Any]:
         """Flat dictionary for baseline.csv and the figure."""
@@ -123,9 +125,12 @@ class _Tracker:
         return f, g
 
 
-def optimize_target(target_mps: float, evaluator: Evaluator,
-                    settings: BaselineSettings) -> BaselineResult:
-    """Minimize power at ``target_mps`` with a GA under the evaluation budget."""
+def optimize_target(target_mps: float, evaluator: Evaluator, settings: BaselineSettings,
+                    initial: np.ndarray | None = None) -> BaselineResult:
+    """Minimize power at ``target_mps`` with a GA under the evaluation budget.
+
+    ``initial`` (pop, 8), clipped into the design box, replaces the random initial population.
+    """
     from pymoo.algorithms.soo.nonconvex.ga import GA
     from pymoo.core.problem import Problem
     from pymoo.operators.crossover.sbx import SBX
@@ -144,20 +149,29 @@ def optimize_target(target_mps: float, evaluator: Evaluator,
 
     pop = settings.population_size
     generations = max(1, settings.evaluations // pop)
+    extra: dict[str, Any] = {}
+    if initial is not None:
+        x0 = np.clip(np.asarray(initial, dtype=np.float64).reshape(-1, 8), DESIGN_LOWER,
+                     DESIGN_UPPER)
+        if x0.shape[0] != pop:
+            raise ValueError(f'initial population has {x0.shape[0]} rows, population is {pop}')
+        extra['sampling'] = x0
     algorithm = GA(pop_size=pop, n_offsprings=pop, crossover=SBX(prob=0.9, eta=10),
-                   mutation=PM(eta=15), eliminate_duplicates=True)
-    minimize(_FixedSpeedProblem(), algorithm, ('n_gen', generations), seed=settings.seed,
-             verbose=False)
+                   mutation=PM(eta=15), eliminate_duplicates=True, **extra)
+    res = minimize(_FixedSpeedProblem(), algorithm, ('n_gen', generations), seed=settings.seed,
+                   verbose=False)
+    final = None if res.pop is None else np.asarray(res.pop.get('X'), dtype=np.float64)
     if tracker.best is None:
         LOG.warning('target %.3g m/s: no feasible gait in %d evaluations', target_mps,
                     tracker.count)
         return BaselineResult(float(target_mps), False, math.nan, math.nan,
-                              np.full(8, np.nan), tracker.count, 0, verdict='none feasible')
+                              np.full(8, np.nan), tracker.count, 0, verdict='none feasible',
+                              population=final)
     speed, power, genes = tracker.best
     LOG.info('target %.3g m/s: %.2f W at %.3f m/s (%d evaluations, %d feasible)', target_mps,
              power, speed, tracker.count, tracker.feasible)
     return BaselineResult(float(target_mps), True, speed, power, genes, tracker.count,
-                          tracker.feasible)
+                          tracker.feasible, population=final)
 
 
 def run_baselines(targets_mps: Sequence[float], evaluator: Evaluator,

@@ -141,3 +141,46 @@ def _run_baseline(args: argparse.Namespace) -> int:
             f'{r.power_w:.2f} W at {r.speed_mps:.2f} m/s, {r.verdict}' if r.found
             else 'no feasible gait'))
     return 0
+
+
+def register_extend(subparsers: Any) -> None:
+    """Add ``flap extend ANALYSIS_DIR --out DIR [--low 8 --high 25 ...]``."""
+    from flap_optimizer.innovization.extend import ExtendSettings
+
+    d = ExtendSettings()
+    p = subparsers.add_parser(
+        'extend', help='carry the merged front out to target speeds beyond its ends',
+        description='From the merged front of an analysis, run minimum-power searches at '
+        'target speeds beyond its ends, one step at a time outwards, each starting from the '
+        'gaits nearest its target (a continuation). Writes one run directory per side '
+        '(max_speed/run100, min_speed/run100) for `flap analyze`, and extension.csv.')
+    p.add_argument('analysis', type=Path, help='an analyze output directory (merged_front.csv)')
+    p.add_argument('--out', required=True, type=Path, help='output directory')
+    p.add_argument('--low', type=float, default=d.low_mps, help='lowest target speed, m/s')
+    p.add_argument('--high', type=float, default=d.high_mps, help='highest target speed, m/s')
+    p.add_argument('--step', type=float, default=d.step_mps, help='spacing of targets, m/s')
+    p.add_argument('--evaluations', type=int, default=d.evaluations,
+                   help='evaluations per target')
+    p.add_argument('--population', type=int, default=d.population, help='GA population')
+    p.add_argument('--tolerance-mps', type=float, default=d.tolerance_mps,
+                   help='|speed - target| bound')
+    p.add_argument('--seed', type=int, default=d.seed, help='seed')
+    p.add_argument('--threads', type=int, default=None, help='evaluation threads')
+    p.set_defaults(func=_run_extend)
+
+
+def _run_extend(args: argparse.Namespace) -> int:
+    from flap_optimizer.innovization.baseline import default_evaluator
+    from flap_optimizer.innovization.extend import ExtendSettings, extend_front
+
+    settings = ExtendSettings(low_mps=args.low, high_mps=args.high, step_mps=args.step,
+                              evaluations=args.evaluations, population=args.population,
+                              tolerance_mps=args.tolerance_mps, seed=args.seed)
+    sides = extend_front(args.analysis / 'merged_front.csv', args.out,
+                         default_evaluator(threads=args.threads), settings)
+    for experiment, results in sides.items():
+        found = [r for r in results if r.found]
+        reach = (f'{min(r.speed_mps for r in found):.2f}-{max(r.speed_mps for r in found):.2f}'
+                 ' m/s' if found else 'nothing')
+        print(f'{experiment}: {len(found)}/{len(results)} targets reached ({reach})')
+    return 0

@@ -1,0 +1,216 @@
+"""Front extension: minimum-power searches at target speeds beyond the ends of the front.
+
+The controller's model is fitted over the Pareto set and clamps outside it, and a short
+NSGA-II search does not reach the speeds a user asks of the controller (the demo's front spans
+about 10-17 m/s; the paper's 27 % and 36 % open-loop errors at 8 and 25 m/s came from commanding
+speeds its regressions did not cover). The minimum power at a fixed speed is a point of the
+speed-power Pareto front (the epsilon-constraint view of the same problem), so the front can be
+carried outwards one target speed at a time: from the front's end outwards in ``step_mps``
+steps, the baseline's GA (``optimize_target``: minimize power subject to
+``|speed - target| <= tolerance`` and level flight) starts from the front's members nearest the
+target and the previous target's final population, perturbed: a continuation, each search a
+short step from a solved one. A target with no feasible gait ends that side.
+
+The best gait of each target is written into a run directory per side (experiment
+``max_speed`` above the front, ``min_speed`` below; run index ``EXTENSION_RUN``), so that
+``flap analyze`` merges them like any run, keeping them only where they are non-dominated.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from flap_optimizer.innovization.baseline import (
+    BaselineResult,
+    BaselineSettings,
+    Evaluator,
+    optimize_target,
+)
+from flap_optimizer.innovization.runs import FRONT_COLUMNS
+from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER, GENE_NAMES
+
+LOG = logging.getLogger(__name__)
+
+#: Run index of an extension's run directories (NSGA-II runs are numbered from 0).
+EXTENSION_RUN = 100
+
+
+@dataclass(frozen=True)
+class ExtendSettings:
+    """Target range, step and the budget of each target's search."""
+
+    low_mps: float = 8.0
+    high_mps: float = 25.0
+    step_mps: float = 1.0
+    evaluations: int = 960
+    population: int = 48
+    tolerance_mps: float = 0.25
+    spread: float = 0.03
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        """Validate every field (the message names the field and its allowed range)."""
+        checks = (('low_mps', self.low_mps, 3.0, 40.0), ('high_mps', self.high_mps, 3.0, 40.0),
+                  ('step_mps', self.step_mps, 0.05, 10.0),
+                  ('tolerance_mps', self.tolerance_mps, 0.01, 5.0),
+                  ('spread', self.spread, 0.0, 0.5))
+        for name, value, lo, hi in checks:
+            if not (math.isfinite(value) and lo <= value <= hi):
+                raise ValueError(f'{name}={value!r} outside the allowed range [{lo:g}, {hi:g}]')
+        if self.low_mps >= self.high_mps:
+            raise ValueError(f'low_mps={self.low_mps:g} must be below high_mps={self.high_mps:g}')
+        if not 4 <= self.population <= 10_000:
+            raise ValueError(f'population={self.population} outside the allowed range '
+                             '[4, 10000]')
+        if not self.population <= self.evaluations <= 10_000_000:
+            raise ValueError(f'evaluations={self.evaluations} outside the allowed range '
+                             f'[population={self.population}, 1e7]')
+
+
+def targets_beyond(front_min_mps: float, front_max_mps: float,
+                   settings: ExtendSettings) -> tuple[list[float], list[float]]:
+    """Targets above the front (ascending) and below it (descending), on the ``step_mps``
+    grid, ending exactly at ``high_mps`` and ``low_mps``; none on a side the front covers."""
+    step = settings.step_mps
+    up: list[float] = []
+    t = (math.floor(front_max_mps / step) + 1) * step
+    while t < settings.high_mps - 1e-9:
+        up.append(round(t, 9))
+        t += step
+    if front_max_mps < settings.high_mps:
+        up.append(settings.high_mps)
+    down: list[float] = []
+    t = (math.ceil(front_min_mps / step) - 1) * step
+    while t > settings.low_mps + 1e-9:
+        down.append(round(t, 9))
+        t -= step
+    if front_min_mps > settings.low_mps:
+        down.append(settings.low_mps)
+    return up, down
+
+
+def _start_population(target: float, genes: np.ndarray, speed: np.ndarray,
+                      previous: np.ndarray | None, settings: ExtendSettings,
+                      rng: np.random.Generator) -> np.ndarray:
+    """Nearest known gaits (a quarter), the previous final population (up to half), and
+    perturbed copies of both (the rest)."""
+    n = settings.population
+    order = np.argsort(np.abs(speed - target), kind='stable')
+    near = genes[order[:max(1, n // 4)]]
+    parts = [near]
+    if previous is not None and previous.size:
+        parts.append(previous[:n // 2])
+    base = np.vstack(parts)
+    fill = n - base.shape[0]
+    picks = base[rng.integers(0, base.shape[0], fill)]
+    noise = rng.normal(0.0, settings.spread, picks.shape) * (DESIGN_UPPER - DESIGN_LOWER)
+    return np.clip(np.vstack([base, picks + noise])[:n], DESIGN_LOWER, DESIGN_UPPER)
+
+
+def extend_side(targets: Sequence[float], front_genes: np.ndarray, front_speed: np.ndarray,
+                evaluator: Evaluator, settings: ExtendSettings, seed: int) -> list[BaselineResult]:
+    """Run the continuation over ``targets`` (in order); stop at the first infeasible one."""
+    rng = np.random.default_rng(seed)
+    genes, speed = np.asarray(front_genes, dtype=np.float64), np.asarray(front_speed, float)
+    previous: np.ndarray | None = None
+    results: list[BaselineResult] = []
+    for k, target in enumerate(targets):
+        start = time.perf_counter()
+        x0 = _start_population(target, genes, speed, previous, settings, rng)
+        one = BaselineSettings(evaluations=settings.evaluations,
+                               tolerance_mps=settings.tolerance_mps,
+                               population=settings.population, seed=seed + k)
+        result = optimize_target(target, evaluator, one, initial=x0)
+        results.append(result)
+        elapsed = time.perf_counter() - start
+        if not result.found:
+            LOG.warning('extension: no feasible gait at %.2f m/s in %d evaluations; this side '
+                        'ends here', target, result.evaluations)
+            print(f'extend: {target:6.2f} m/s  none feasible ({result.evaluations} evaluations, '
+                  f'{elapsed:.0f} s); stopping this side', flush=True)
+            break
+        print(f'extend: {target:6.2f} m/s  {result.power_w:8.2f} W at {result.speed_mps:6.2f} '
+              f'm/s ({result.evaluations} evaluations, {result.feasible_evaluations} feasible, '
+              f'{result.evaluations / elapsed:.0f}/s)', flush=True)
+        genes = np.vstack([genes, result.genes[None, :]])
+        speed = np.append(speed, result.speed_mps)
+        previous = result.population
+    return results
+
+
+def read_front_genes(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``merged_front.csv`` of an analysis: (genes (n, 8), speed (n,), power (n,))."""
+    try:
+        with path.open(newline='', encoding='utf-8') as handle:
+            rows = list(csv.DictReader(handle))
+        data = np.array([[float(r[c]) for c in FRONT_COLUMNS] for r in rows]).reshape(-1, 10)
+    except (OSError, KeyError, TypeError, ValueError) as err:
+        raise ValueError(f'{path}: not a merged_front.csv: {err}') from None
+    data = data[np.all(np.isfinite(data), axis=1)]
+    if not data.shape[0]:
+        raise ValueError(f'{path}: no front points')
+    return data[:, :8], data[:, 8], data[:, 9]
+
+
+def write_side(results: Sequence[BaselineResult], experiment: str, out_dir: Path,
+               seed: int, settings: ExtendSettings) -> Path:
+    """One run directory: ``run.json`` and ``front.csv`` of the gaits found."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    found = [r for r in results if r.found]
+    meta = {'experiment': experiment, 'run': EXTENSION_RUN, 'seed': seed,
+            'kind': 'front extension (flap extend)',
+            'targets_mps': [r.target_mps for r in results],
+            'evaluations': int(sum(r.evaluations for r in results)),
+            'settings': {k: getattr(settings, k) for k in settings.__dataclass_fields__}}
+    (out_dir / 'run.json').write_text(json.dumps(meta, indent=2) + '\n', encoding='utf-8')
+    with (out_dir / 'front.csv').open('w', newline='', encoding='utf-8') as handle:
+        writer = csv.writer(handle)
+        writer.writerow(FRONT_COLUMNS)
+        for r in found:
+            writer.writerow([*(repr(float(g)) for g in r.genes), repr(float(r.speed_mps)),
+                             repr(float(r.power_w))])
+    return out_dir
+
+
+def write_table(sides: dict[str, list[BaselineResult]], path: Path) -> Path:
+    """``extension.csv``: one row per target tried, empty cells where nothing was found."""
+    with path.open('w', newline='', encoding='utf-8') as handle:
+        writer = csv.writer(handle)
+        writer.writerow(['experiment', 'target_mps', 'found', 'speed_mps', 'power_w',
+                         'evaluations', 'feasible_evaluations', *GENE_NAMES])
+        for experiment, results in sides.items():
+            for r in results:
+                cells = [repr(float(v)) if r.found else '' for v in (r.speed_mps, r.power_w)]
+                genes = [repr(float(g)) if r.found else '' for g in r.genes]
+                writer.writerow([experiment, repr(r.target_mps), r.found, *cells,
+                                 r.evaluations, r.feasible_evaluations, *genes])
+    return path
+
+
+def extend_front(front_csv: Path, out_dir: Path, evaluator: Evaluator,
+                 settings: ExtendSettings) -> dict[str, list[BaselineResult]]:
+    """Extend the front of ``front_csv`` on both sides; write run directories and the table."""
+    genes, speed, _ = read_front_genes(front_csv)
+    up, down = targets_beyond(float(speed.min()), float(speed.max()), settings)
+    LOG.info('front %.2f-%.2f m/s; targets above %s, below %s', speed.min(), speed.max(), up,
+             down)
+    sides: dict[str, list[BaselineResult]] = {}
+    for experiment, targets, seed in (('max_speed', up, settings.seed),
+                                      ('min_speed', down, settings.seed + 1000)):
+        if not targets:
+            continue
+        sides[experiment] = extend_side(targets, genes, speed, evaluator, settings, seed)
+        write_side(sides[experiment], experiment, out_dir / experiment / f'run{EXTENSION_RUN}',
+                   seed, settings)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_table(sides, out_dir / 'extension.csv')
+    return sides

@@ -1,0 +1,116 @@
+"""Tests of the front extension (innovization.extend): targets, continuation, run directories."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from flap_optimizer.innovization.extend import (
+    EXTENSION_RUN,
+    ExtendSettings,
+    extend_front,
+    targets_beyond,
+)
+from flap_optimizer.innovization.front import merge_fronts
+from flap_optimizer.innovization.runs import FRONT_COLUMNS, load_run_dir
+from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER
+from flap_sim.core.protocol import EvaluationResult
+
+SPAN = DESIGN_UPPER[0] - DESIGN_LOWER[0]
+
+
+class SyntheticEvaluator:
+    """Speed set by the dihedral amplitude (5-30 m/s over its range), power a U in speed plus
+    a period penalty; level flight only with a small inner twist offset and below ``v_max``."""
+
+    def __init__(self, v_max=40.0):
+        self.v_max = v_max
+        self.calls = 0
+
+    def speed(self, g):
+        return 5.0 + 25.0 * (g[0] - DESIGN_LOWER[0]) / SPAN
+
+    def __call__(self, genes):
+        out = []
+        for g in np.atleast_2d(genes):
+            self.calls += 1
+            v = self.speed(g)
+            p = 24.0 + 0.3 * (v - 10.7) ** 2 + 40.0 * (g[1] - 0.5) ** 2
+            bad = abs(g[2]) > 0.05 or v > self.v_max
+            out.append(EvaluationResult(
+                speed_mps=v, power_w=p, net_power_w=p, altitude_change_m=2.0 if bad else 0.0,
+                altitude_band_m=2.0 if bad else 0.5, window_s=20.0,
+                violation=1.0 if bad else 0.0, status='not_level' if bad else 'ok'))
+        return out
+
+
+def _front_csv(tmp_path, v_lo=12.0, v_hi=16.0, n=20):
+    """A merged_front.csv whose gaits fly (synthetically) from v_lo to v_hi."""
+    v = np.linspace(v_lo, v_hi, n)
+    genes = np.tile((DESIGN_LOWER + DESIGN_UPPER) / 2.0, (n, 1))
+    genes[:, 0] = DESIGN_LOWER[0] + (v - 5.0) / 25.0 * SPAN
+    genes[:, 1], genes[:, 2] = 0.5, 0.0
+    path = tmp_path / 'merged_front.csv'
+    with path.open('w', newline='') as handle:
+        writer = csv.writer(handle)
+        writer.writerow([*FRONT_COLUMNS, 'run'])
+        for g, s in zip(genes, v, strict=True):
+            writer.writerow([*g, s, 24.0 + 0.3 * (s - 10.7) ** 2, 'max_speed/run0'])
+    return path
+
+
+def test_targets_beyond_the_front_on_the_step_grid():
+    s = ExtendSettings()
+    up, down = targets_beyond(10.19, 16.77, s)
+    assert up == [17.0, 18.0, 19.0, 20.0, 21.0, 22.0, 23.0, 24.0, 25.0]
+    assert down == [10.0, 9.0, 8.0]
+    assert targets_beyond(7.5, 26.0, s) == ([], [])
+    up, down = targets_beyond(8.2, 24.5, ExtendSettings(step_mps=0.5))
+    assert up == [25.0] and down == [8.0]
+
+
+@pytest.mark.parametrize('field, value, text', [
+    ('step_mps', 0.0, 'step_mps=0.0 outside the allowed range [0.05, 10]'),
+    ('low_mps', float('nan'), 'low_mps=nan outside'),
+    ('population', 2, 'population=2 outside the allowed range [4, 10000]'),
+    ('evaluations', 10, 'evaluations=10 outside the allowed range [population=48'),
+])
+def test_settings_name_the_field_and_range(field, value, text):
+    with pytest.raises(ValueError, match=text.replace('[', r'\[').replace('(', r'\(')):
+        ExtendSettings(**{field: value})
+    with pytest.raises(ValueError, match='low_mps=20 must be below high_mps=10'):
+        ExtendSettings(low_mps=20.0, high_mps=10.0)
+
+
+def test_continuation_reaches_every_target_and_merges_as_runs(tmp_path):
+    evaluator = SyntheticEvaluator()
+    settings = ExtendSettings(low_mps=9.0, high_mps=20.0, evaluations=240, population=24)
+    sides = extend_front(_front_csv(tmp_path), tmp_path / 'ext', evaluator, settings)
+    assert evaluator.calls == sum(r.evaluations for rs in sides.values() for r in rs)
+    up, down = sides['max_speed'], sides['min_speed']
+    assert [r.target_mps for r in up] == [17.0, 18.0, 19.0, 20.0]
+    assert [r.target_mps for r in down] == [11.0, 10.0, 9.0]
+    for r in up + down:
+        assert r.found and abs(r.speed_mps - r.target_mps) <= settings.tolerance_mps
+        assert abs(r.genes[2]) <= 0.05  # only level gaits are kept
+    fast = load_run_dir(tmp_path / 'ext' / 'max_speed' / f'run{EXTENSION_RUN}')
+    slow = load_run_dir(tmp_path / 'ext' / 'min_speed' / f'run{EXTENSION_RUN}')
+    assert (fast.experiment, fast.run, fast.n_points) == ('max_speed', EXTENSION_RUN, 4)
+    assert slow.experiment == 'min_speed' and slow.n_points == 3
+    assert fast.evaluations == sum(r.evaluations for r in up)
+    merged = merge_fronts([fast, slow])
+    assert merged.speed_mps.min() <= 9.25 and merged.speed_mps.max() >= 19.75
+
+
+def test_a_side_stops_at_its_first_infeasible_target_and_writes_no_nan(tmp_path):
+    evaluator = SyntheticEvaluator(v_max=18.2)
+    settings = ExtendSettings(low_mps=11.5, high_mps=21.0, evaluations=96, population=24)
+    sides = extend_front(_front_csv(tmp_path), tmp_path / 'ext', evaluator, settings)
+    assert [(r.target_mps, r.found) for r in sides['max_speed']] == [
+        (17.0, True), (18.0, True), (19.0, False)]
+    text = (tmp_path / 'ext' / 'extension.csv').read_text()
+    assert 'nan' not in text.lower()
+    rows = list(csv.DictReader(text.splitlines()))
+    assert [r['found'] for r in rows if r['experiment'] == 'max_speed'] == ['True', 'True',
+                                                                             'False']
+    assert load_run_dir(tmp_path / 'ext' / 'max_speed' / f'run{EXTENSION_RUN}').n_points == 2
