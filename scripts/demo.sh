@@ -55,9 +55,9 @@ run_stage() {
   "$@"
   mark "$dir" "$s"
 }
-MODEL=$OUT/model/model.yaml
+MODEL=$OUT/analysis/model.yaml
 
-# 2. innovization of the NSGA-II front (the paper's analysis)
+# 2. innovization
 run_stage "$OUT/analysis" "$(stamp "$OUT/optimize/.stamp")" \
   "analysis: merged front, parameter models, model.yaml" \
   $FLAP analyze "$OUT/optimize" --out "$OUT/analysis"
@@ -67,22 +67,13 @@ run_stage "$OUT/baseline" "$(stamp "$OUT/analysis/.stamp")" \
   "baseline: single-objective GA at fixed target speeds" \
   $FLAP baseline --targets "$SPEEDS" --front "$OUT/analysis" --out "$OUT/baseline"
 
-# 2c. the front carried out to 8 and 25 m/s (minimum-power searches, one step at a time), and
-#     the controller's model fitted over the extended front
-run_stage "$OUT/extend" "$(stamp "$OUT/analysis/.stamp")" \
-  "front extension to 8-25 m/s (continuation of minimum-power searches)" \
-  $FLAP extend "$OUT/analysis" --low 8 --high 25 --out "$OUT/extend"
-run_stage "$OUT/model" "$(stamp "$OUT/extend/.stamp")" \
-  "model: innovization over the extended front, model.yaml for the controller" \
-  $FLAP analyze "$OUT/optimize" "$OUT/extend" --out "$OUT/model"
-
 # 3. constant-speed flights through the nodes
-run_stage "$OUT/fly" "$(stamp "$OUT/model/.stamp" <(echo "$SPEEDS"))" \
+run_stage "$OUT/fly" "$(stamp "$OUT/analysis/.stamp" <(echo "$SPEEDS"))" \
   "flights at $SPEEDS m/s (sim + controller + recorder nodes)" \
   $FLAP fly --model "$MODEL" --speeds "$SPEEDS" --out "$OUT/fly"
 
 # 4. in-flight changes
-run_stage "$OUT/transitions" "$(stamp "$OUT/model/.stamp" <(echo "$SCHEDULE"))" \
+run_stage "$OUT/transitions" "$(stamp "$OUT/analysis/.stamp" <(echo "$SCHEDULE"))" \
   "in-flight speed changes $SCHEDULE" \
   $FLAP fly --model "$MODEL" --schedule "$SCHEDULE" --out "$OUT/transitions"
 

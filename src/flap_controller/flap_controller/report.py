@@ -4,8 +4,8 @@ It reads only files the earlier stages wrote (no ROS): ``optimize/`` (run direct
 ``run.json``, ``archive.csv``, ``hypervolume.png``), ``analysis/`` (``summary.json``, figures,
 ``coefficients.md``), ``fly/`` (``speed_table.csv``, ``speed_traces.png``), ``transitions/``
 (``transitions.png`` and its tables) and, when present, ``baseline/``, ``extend/``
-(``extension.csv``) and ``model/`` (the analysis of the extended front, whose ``model.yaml``
-the flights use). A stage that is missing is named in the report rather than silently
+(``extension.csv``, from ``flap extend``) and ``model/`` (``flap analyze`` of the extended
+front). A stage that is missing is named in the report rather than silently
 skipped.
 """
 
@@ -176,8 +176,7 @@ def _extension_section(lines: list[str], out: Path, root: Path) -> None:
     lines.append('Not in the paper. From each end of the NSGA-II front outwards, one target '
                  'speed at a time, a GA minimizes power with the speed held within 0.25 m/s '
                  'and level flight required, starting from the nearest gaits already found; '
-                 "the controller's model is then fitted over the front with these points "
-                 '(`model/`), so that it covers the desired speeds instead of clamping them.')
+                 '`model/` is the innovization of the front with these points.')
     lines.append('')
     lines.append('| branch | target m/s | found | speed m/s | power W | evaluations |')
     lines.append('|---|---|---|---|---|---|')
@@ -201,14 +200,10 @@ def _flight_section(lines: list[str], out: Path, root: Path) -> None:
     fly = root / 'fly'
     lines.append('## 3. Open-loop controller at constant desired speed (paper Fig. 3)')
     lines.append('')
-    model = root / 'model' / 'model.yaml'
-    if not model.is_file():
-        model = root / 'analysis' / 'model.yaml'
-    domain = _model_domain(model)
+    domain = _model_domain(root / 'analysis' / 'model.yaml')
     if domain:
-        lines.append(f'The flights use `{model.parent.name}/model.yaml`, valid over '
-                     f'{domain[0]:.2f} – {domain[1]:.2f} m/s (the '
-                     'speed range of its front); the controller clamps a desired speed '
+        lines.append(f'The speed model is valid over {domain[0]:.2f} – {domain[1]:.2f} m/s (the '
+                     'speed range of the merged front); the controller clamps a desired speed '
                      'outside it to the nearest end, with a warning, so those rows measure the '
                      'clamped gait.')
         lines.append('')

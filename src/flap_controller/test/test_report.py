@@ -48,7 +48,7 @@ def test_report_of_a_missing_directory_is_a_clear_error(tmp_path):
         write_report(tmp_path / 'nope')
 
 
-def test_report_shows_the_front_extension_and_flies_its_model(tmp_path):
+def test_report_shows_the_front_extension(tmp_path):
     _pipeline(tmp_path)
     ext = tmp_path / 'extend'
     ext.mkdir()
@@ -64,5 +64,4 @@ def test_report_shows_the_front_extension_and_flies_its_model(tmp_path):
     assert '| max_speed | 25.00 | True | 24.90 | 330.50 | 960 |' in text
     assert '| min_speed | 8.00 | False | – | – | 960 |' in text
     assert 'Extended front: 52 points, 8.10 – 24.90 m/s.' in text
-    assert '`model/model.yaml`, valid over 8.10 – 24.90 m/s' in text
     assert 'nan' not in text.lower()
