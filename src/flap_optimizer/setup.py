@@ -32,6 +32,7 @@ setup(
             'analyze = flap_optimizer.innovization.cli:register_analyze',
             'baseline = flap_optimizer.innovization.cli:register_baseline',
             'extend = flap_optimizer.innovization.cli:register_extend',
+            'calibrate = flap_optimizer.innovization.cli:register_calibrate',
         ],
     },
 )

@@ -192,3 +192,42 @@ def test_dataclass_validation():
         GaitModel((1.0, 2.0), {})
     with pytest.raises(ValueError, match='speed_domain_mps'):
         GaitModel((3.0, 2.0), dict(_model().parameters))
+
+
+def _calibrated() -> GaitModel:
+    base = _model()
+    return GaitModel((7.0, 20.0), base.parameters, base.metadata,
+                     ((7.0, 12.0, 20.0), (6.0, 13.0, 21.0)))
+
+
+def test_calibrated_model_maps_speed_to_its_argument_and_round_trips(tmp_path):
+    model = _calibrated()
+    assert model.argument(12.0) == 13.0 and model.argument(9.5) == pytest.approx(9.5)
+    assert model.argument(3.0) == 6.0 and model.argument(30.0) == 21.0  # clamped first
+    uncal = _model()
+    np.testing.assert_array_equal(model.kinematics(16.0), uncal.kinematics(17.0))
+    save_gait_model(model, tmp_path / 'm.yaml')
+    loaded = load_gait_model(tmp_path / 'm.yaml')
+    assert loaded.calibration == model.calibration and 'calibration' not in loaded.metadata
+    np.testing.assert_array_equal(loaded.kinematics(10.0), model.kinematics(10.0))
+
+
+@pytest.mark.parametrize('calibration, text', [
+    (((7.0,), (6.0,)), 'at least 2'),
+    (((7.0, 20.0), (6.0, 6.0)), 'argument_mps must be finite and strictly increasing'),
+    (((7.0, math.nan, 20.0), (1.0, 2.0, 3.0)), 'speed_mps must be finite'),
+    (((7.0, 19.0), (6.0, 21.0)), r'must be the calibrated range \[7.0, 19.0\]'),
+])
+def test_bad_calibration_is_named(calibration, text):
+    with pytest.raises(ValueError, match=text):
+        GaitModel((7.0, 20.0), _model().parameters, calibration=calibration)
+
+
+def test_malformed_calibration_in_yaml_is_named(tmp_path):
+    data = model_to_dict(_model())
+    data['calibration'] = {'speed_mps': [6.0, 28.0]}
+    with pytest.raises(ValueError, match='calibration must be a mapping with lists'):
+        load_gait_model(_write(tmp_path, data))
+    data['calibration'] = {'speed_mps': [6.0, 28.0], 'argument_mps': [1.0, 'x']}
+    with pytest.raises(ValueError, match='calibration.argument_mps must be a number'):
+        load_gait_model(_write(tmp_path, data))

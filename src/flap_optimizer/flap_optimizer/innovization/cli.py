@@ -184,3 +184,48 @@ def _run_extend(args: argparse.Namespace) -> int:
                  ' m/s' if found else 'nothing')
         print(f'{experiment}: {len(found)}/{len(results)} targets reached ({reach})')
     return 0
+
+
+def register_calibrate(subparsers: Any) -> None:
+    """Add ``flap calibrate MODEL --out DIR [--points N]``."""
+    p = subparsers.add_parser(
+        'calibrate', help="measure which speed a gait model's gaits fly; write the inverse",
+        description="Fly the model's gaits at --points speed arguments over its domain with "
+        'the batch engine (the evaluation protocol), keep the longest run of valid flights '
+        'whose speed increases with the argument, and write DIR/model.yaml, which flies for a '
+        'desired speed the fitted kinematics measured to fly it, plus calibration.csv/.png.')
+    p.add_argument('model', type=Path, help='model.yaml from flap analyze')
+    p.add_argument('--out', required=True, type=Path, help='output directory')
+    p.add_argument('--points', type=int, default=81, help='arguments evaluated')
+    p.add_argument('--threads', type=int, default=None, help='evaluation threads')
+    p.add_argument('--duration-s', type=float, default=None, help='flight duration override')
+    p.add_argument('--window-s', type=float, default=None, help='averaging window override')
+    p.set_defaults(func=_run_calibrate)
+
+
+def _run_calibrate(args: argparse.Namespace) -> int:
+    from flap_optimizer.innovization.baseline import default_evaluator
+    from flap_optimizer.innovization.calibrate import (
+        calibrate_model,
+        plot_calibration,
+        write_calibration_csv,
+    )
+    from flap_sim.core.gait_model import load_gait_model, save_gait_model
+    from flap_sim.core.protocol import EvaluationProtocol
+
+    model = load_gait_model(args.model)
+    protocol = EvaluationProtocol(**{k: v for k, v in (('duration_s', args.duration_s),
+                                                       ('window_s', args.window_s))
+                                     if v is not None})
+    calibrated, rows = calibrate_model(model, default_evaluator(protocol, args.threads),
+                                       protocol, points=args.points)
+    args.out.mkdir(parents=True, exist_ok=True)
+    save_gait_model(calibrated, args.out / 'model.yaml')
+    write_calibration_csv(rows, args.out / 'calibration.csv')
+    plot_calibration(rows, args.out / 'calibration.png')
+    lo, hi = calibrated.speed_domain_mps
+    kept = sum(1 for r in rows if r['kept'])
+    print(f'calibrated {args.model}: {kept}/{len(rows)} gaits kept, domain {lo:.2f}-{hi:.2f} '
+          f'm/s (fitted on {model.speed_domain_mps[0]:.2f}-{model.speed_domain_mps[1]:.2f}); '
+          f'wrote {args.out}/model.yaml')
+    return 0

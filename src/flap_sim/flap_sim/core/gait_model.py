@@ -15,6 +15,13 @@ YAML layout (``format: flap-gait-model/1``)::
       ...          # every name of GENE_NAMES exactly once
 
 Extra top-level keys (``source``, ``selection``...) are kept as ``metadata``.
+
+A *calibrated* model (``flap calibrate``) also holds ``calibration: {speed_mps: [...],
+argument_mps: [...]}``: the mean speeds that the model's own gaits flew in the simulator under
+the evaluation protocol, against the speed argument that produced them, both increasing. Its
+``speed_domain_mps`` is then the flown range, and ``kinematics(v)`` evaluates the polynomials at
+the argument interpolated for ``v``: a feed-forward inverse of the regression's bias, still the
+fitted kinematics (the arguments stay inside ``fit_speed_domain_mps``, the Pareto set's range).
 """
 
 from __future__ import annotations
@@ -109,9 +116,11 @@ class GaitModel:
     speed_domain_mps: tuple[float, float]
     parameters: Mapping[str, ParameterModel]
     metadata: Mapping[str, Any] = field(default_factory=dict)
+    #: ``(speed_mps, argument_mps)``, both strictly increasing, or None (see the module doc)
+    calibration: tuple[tuple[float, ...], tuple[float, ...]] | None = None
 
     def __post_init__(self) -> None:
-        """Check the domain and that ``parameters`` names each gene exactly once."""
+        """Check the domain, the calibration, and that ``parameters`` names each gene once."""
         domain = tuple(self.speed_domain_mps)
         if len(domain) != 2:
             raise ValueError(f'speed_domain_mps must be [lo, hi], got {list(domain)}')
@@ -132,6 +141,28 @@ class GaitModel:
         object.__setattr__(
             self, 'parameters', {name: self.parameters[name] for name in GENE_NAMES})
         object.__setattr__(self, 'metadata', dict(self.metadata))
+        if self.calibration is not None:
+            speed, argument = (tuple(float(v) for v in a) for a in self.calibration)
+            if len(speed) != len(argument) or len(speed) < 2:
+                raise ValueError('calibration needs at least 2 (speed, argument) pairs of equal '
+                                 f'length, got {len(speed)} and {len(argument)}')
+            for name, values in (('speed_mps', speed), ('argument_mps', argument)):
+                if not all(math.isfinite(v) for v in values) or any(
+                        b <= a for a, b in zip(values, values[1:], strict=False)):
+                    raise ValueError(f'calibration.{name} must be finite and strictly '
+                                     'increasing')
+            if (speed[0], speed[-1]) != (lo, hi):
+                raise ValueError(f"a calibrated model's speed_domain_mps must be the calibrated "
+                                 f'range [{speed[0]}, {speed[-1]}], got [{lo}, {hi}]')
+            object.__setattr__(self, 'calibration', (speed, argument))
+
+    def argument(self, speed_mps: float) -> float:
+        """The polynomials' argument for ``speed_mps`` (clamped): itself unless calibrated."""
+        v, _ = self.clamp_speed(speed_mps)
+        if self.calibration is None:
+            return v
+        speed, argument = self.calibration
+        return float(np.interp(v, speed, argument))
 
     def clamp_speed(self, speed_mps: float) -> tuple[float, bool]:
         """Clamp ``speed_mps`` into the domain; return ``(clamped, was_clamped)``.
@@ -151,15 +182,16 @@ class GaitModel:
     def kinematics(self, speed_mps: float) -> np.ndarray:
         """Return the 8 genes (SI, ``GENE_NAMES`` order) for ``speed_mps``.
 
-        The speed is clamped into ``speed_domain_mps`` and each gene clipped into the design
-        box, so the result is always finite and flyable-by-construction.
+        The speed is clamped into ``speed_domain_mps`` (and mapped through the calibration, if
+        any) and each gene clipped into the design box, so the result is always finite and
+        flyable-by-construction.
 
         Raises
         ------
         ValueError
             If ``speed_mps`` is NaN.
         """
-        v, _ = self.clamp_speed(speed_mps)
+        v = self.argument(speed_mps)
         genes = np.array([float(self.parameters[n].evaluate(v)) for n in GENE_NAMES])
         genes = np.where(np.isfinite(genes), genes, 0.5 * (DESIGN_LOWER + DESIGN_UPPER))
         return np.clip(genes, DESIGN_LOWER, DESIGN_UPPER)
@@ -180,6 +212,9 @@ def model_to_dict(model: GaitModel) -> dict[str, Any]:
             'r2': _plain_float(p.r2),
             'cv_rmse': _plain_float(p.cv_rmse),
         }
+    if model.calibration is not None:
+        data['calibration'] = {'speed_mps': list(model.calibration[0]),
+                               'argument_mps': list(model.calibration[1])}
     for key, value in model.metadata.items():
         if key not in data:
             data[key] = value
@@ -226,10 +261,19 @@ def model_from_dict(data: Any) -> GaitModel:
             )
         except ValueError as err:
             raise ValueError(f'{where}: {err}') from None
+    calibration = None
+    if data.get('calibration') is not None:
+        cal = data['calibration']
+        if not isinstance(cal, Mapping) or not all(
+                isinstance(cal.get(k), (list, tuple)) for k in ('speed_mps', 'argument_mps')):
+            raise ValueError('calibration must be a mapping with lists speed_mps and '
+                             'argument_mps')
+        calibration = tuple(tuple(_as_float(v, f'calibration.{k}') for v in cal[k])
+                            for k in ('speed_mps', 'argument_mps'))
     metadata = {k: v for k, v in data.items()
-                if k not in ('format', 'speed_domain_mps', 'parameters')}
+                if k not in ('format', 'speed_domain_mps', 'parameters', 'calibration')}
     return GaitModel(speed_domain_mps=(domain_f[0], domain_f[1]), parameters=models,
-                     metadata=metadata)
+                     metadata=metadata, calibration=calibration)  # type: ignore[arg-type]
 
 
 def load_gait_model(path: str | Path) -> GaitModel:

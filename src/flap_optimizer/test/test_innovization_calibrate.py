@@ -1,0 +1,111 @@
+"""Tests of the gait-model calibration (innovization.calibrate)."""
+
+import argparse
+
+import numpy as np
+import pytest
+
+from flap_optimizer.innovization.calibrate import (
+    calibrate_model,
+    longest_increasing,
+    plot_calibration,
+    write_calibration_csv,
+)
+from flap_optimizer.innovization.cli import register_calibrate
+from flap_sim.core.gait_model import GaitModel, ParameterModel, load_gait_model
+from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER, GENE_NAMES
+from flap_sim.core.protocol import EvaluationProtocol, EvaluationResult
+
+PERIOD = GENE_NAMES.index('period_s')
+
+
+def _model(lo=10.0, hi=20.0):
+    """Every gene constant except the period, linear in the argument (0.3 s at lo, 0.5 at hi):
+    a synthetic evaluator reads the argument back from the period."""
+    mid = 0.5 * (DESIGN_LOWER + DESIGN_UPPER)
+    params = {n: ParameterModel(0, (float(mid[i]),), 'rad') for i, n in enumerate(GENE_NAMES)}
+    slope = 0.2 / (hi - lo)
+    params['period_s'] = ParameterModel(1, (0.3 - slope * lo, slope), 's')
+    return GaitModel((lo, hi), params)
+
+
+def _argument(genes, lo=10.0, hi=20.0):
+    return lo + (genes[PERIOD] - 0.3) / 0.2 * (hi - lo)
+
+
+class Evaluator:
+    """Flies 0.8 * argument + 1 m/s, a dip above 18, and crashes between 12 and 13."""
+
+    def __call__(self, genes):
+        out = []
+        for g in np.atleast_2d(genes):
+            a = _argument(g)
+            v = 0.8 * a + 1.0 - (1.5 * (a - 18.0) if a > 18.0 else 0.0)
+            crash = 12.0 < a < 13.0
+            out.append(EvaluationResult(
+                speed_mps=v, power_w=20.0, net_power_w=20.0, altitude_change_m=0.0,
+                altitude_band_m=0.5, window_s=20.0, violation=5.0 if crash else 0.0,
+                status='invalid' if crash else 'ok', reason='pitch' if crash else ''))
+        return out
+
+
+def test_longest_increasing_subsequence():
+    assert longest_increasing([1.0, 3.0, 2.0, 4.0, 0.0, 5.0]) == [0, 1, 3, 5]
+    assert longest_increasing([]) == []
+    assert longest_increasing([2.0, 2.005, 3.0], min_gap=0.01) == [0, 2]
+
+
+def test_calibration_inverts_the_flown_speed_inside_one_valid_stretch(tmp_path):
+    protocol = EvaluationProtocol()
+    model, rows = calibrate_model(_model(), Evaluator(), protocol, points=41)
+    assert len(rows) == 41
+    lo, hi = model.speed_domain_mps
+    # the longest valid stretch is 13-20; the dip above 18 (0.8 - 1.5 < 0) is dropped
+    assert lo == pytest.approx(0.8 * 13.0 + 1.0) and hi == pytest.approx(0.8 * 18.0 + 1.0)
+    for v in (12.0, 13.3, 15.0):
+        a = _argument(model.kinematics(v))
+        assert 0.8 * a + 1.0 == pytest.approx(v, abs=1e-9)
+    assert model.metadata['fit_speed_domain_mps'] == [10.0, 20.0]
+    assert not any(r['kept'] for r in rows if r['status'] == 'invalid')
+    text = write_calibration_csv(rows, tmp_path / 'c.csv').read_text()
+    assert 'nan' not in text.lower() and text.count('True') == sum(r['kept'] for r in rows)
+    assert plot_calibration(rows, tmp_path / 'c.png').stat().st_size > 0
+    with pytest.raises(ValueError, match='already calibrated'):
+        calibrate_model(model, Evaluator(), protocol)
+
+
+def test_calibration_refuses_a_model_that_flies_nothing():
+    class Crash(Evaluator):
+        def __call__(self, genes):
+            return [EvaluationResult(5.0, 1.0, 1.0, -50.0, 50.0, 20.0, 9.0, 'invalid', 'pitch')
+                    for _ in np.atleast_2d(genes)]
+    with pytest.raises(ValueError, match='only 0 of 9 model gaits fly'):
+        calibrate_model(_model(), Crash(), EvaluationProtocol(), points=9)
+    with pytest.raises(ValueError, match=r'points=1 outside the allowed range \[2, 10000\]'):
+        calibrate_model(_model(), Crash(), EvaluationProtocol(), points=1)
+
+
+def test_calibrate_command_with_the_real_engine(tmp_path):
+    """A gait whose dihedral amplitude grows with the argument flies faster: the real batch
+    engine (a 2 s protocol, so that it runs in a second) gives an increasing calibration."""
+    import math
+
+    from flap_sim.core.gait_model import save_gait_model
+
+    gait = [math.radians(30.0), 0.25, math.radians(2.0), math.radians(10.0), 0.25,
+            math.radians(1.0), math.radians(15.0), 0.3]
+    params = {n: ParameterModel(0, (gait[i],), 'rad') for i, n in enumerate(GENE_NAMES)}
+    params['dihedral_amplitude_rad'] = ParameterModel(1, (gait[0] - 0.05 - 11 * 0.05, 0.05),
+                                                      'rad')
+    save_gait_model(GaitModel((11.0, 13.0), params), tmp_path / 'model.yaml')
+    parser = argparse.ArgumentParser()
+    register_calibrate(parser.add_subparsers())
+    args = parser.parse_args(['calibrate', str(tmp_path / 'model.yaml'), '--out',
+                              str(tmp_path / 'cal'), '--points', '5', '--duration-s', '2',
+                              '--window-s', '1'])
+    assert args.func(args) == 0
+    cal = load_gait_model(tmp_path / 'cal' / 'model.yaml')
+    speed, argument = cal.calibration
+    assert len(speed) == 5 and argument == (11.0, 11.5, 12.0, 12.5, 13.0)
+    assert 13.0 < speed[0] < speed[-1] < 15.0
+    assert (tmp_path / 'cal' / 'calibration.png').stat().st_size > 0
