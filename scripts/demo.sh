@@ -67,15 +67,26 @@ run_stage "$OUT/baseline" "$(stamp "$OUT/analysis/.stamp")" \
   "baseline: single-objective GA at fixed target speeds" \
   $FLAP baseline --targets "$SPEEDS" --front "$OUT/analysis" --out "$OUT/baseline"
 
-# 3. constant-speed flights through the nodes
-run_stage "$OUT/fly" "$(stamp "$OUT/analysis/.stamp" <(echo "$SPEEDS"))" \
-  "flights at $SPEEDS m/s (sim + controller + recorder nodes)" \
-  $FLAP fly --model "$MODEL" --speeds "$SPEEDS" --out "$OUT/fly"
+# 2c. calibration: which speed the model's own gaits fly (batch engine, evaluation protocol);
+#     the controller flies the calibrated model
+run_stage "$OUT/calibration" "$(stamp "$OUT/analysis/.stamp")" \
+  "calibration: the model's gaits flown at 81 speed arguments, inverse stored in model.yaml" \
+  $FLAP calibrate "$OUT/analysis/model.yaml" --out "$OUT/calibration"
+CALIBRATED=$OUT/calibration/model.yaml
+
+# 3. constant-speed flights through the nodes: the calibrated model, and the uncalibrated one
+#    (the paper's method) for comparison
+run_stage "$OUT/fly" "$(stamp "$OUT/calibration/.stamp" <(echo "$SPEEDS"))" \
+  "flights at $SPEEDS m/s, calibrated model (sim + controller + recorder nodes)" \
+  $FLAP fly --model "$CALIBRATED" --speeds "$SPEEDS" --out "$OUT/fly"
+run_stage "$OUT/fly_uncalibrated" "$(stamp "$OUT/analysis/.stamp" <(echo "$SPEEDS"))" \
+  "flights at $SPEEDS m/s, uncalibrated model" \
+  $FLAP fly --model "$MODEL" --speeds "$SPEEDS" --out "$OUT/fly_uncalibrated"
 
 # 4. in-flight changes
-run_stage "$OUT/transitions" "$(stamp "$OUT/analysis/.stamp" <(echo "$SCHEDULE"))" \
+run_stage "$OUT/transitions" "$(stamp "$OUT/calibration/.stamp" <(echo "$SCHEDULE"))" \
   "in-flight speed changes $SCHEDULE" \
-  $FLAP fly --model "$MODEL" --schedule "$SCHEDULE" --out "$OUT/transitions"
+  $FLAP fly --model "$CALIBRATED" --schedule "$SCHEDULE" --out "$OUT/transitions"
 
 # 5. report
 stage "report"

@@ -4,8 +4,9 @@ It reads only files the earlier stages wrote (no ROS): ``optimize/`` (run direct
 ``run.json``, ``archive.csv``, ``hypervolume.png``), ``analysis/`` (``summary.json``, figures,
 ``coefficients.md``), ``fly/`` (``speed_table.csv``, ``speed_traces.png``), ``transitions/``
 (``transitions.png`` and its tables) and, when present, ``baseline/``, ``extend/``
-(``extension.csv``, from ``flap extend``) and ``model/`` (``flap analyze`` of the extended
-front). A stage that is missing is named in the report rather than silently
+(``extension.csv``, from ``flap extend``), ``model/`` (``flap analyze`` of the extended
+front), ``calibration/`` (``flap calibrate``: the model the flights use) and
+``fly_uncalibrated/`` (the same flights with the uncalibrated model). A stage that is missing is named in the report rather than silently
 skipped.
 """
 
@@ -200,29 +201,45 @@ def _flight_section(lines: list[str], out: Path, root: Path) -> None:
     fly = root / 'fly'
     lines.append('## 3. Open-loop controller at constant desired speed (paper Fig. 3)')
     lines.append('')
-    domain = _model_domain(root / 'analysis' / 'model.yaml')
+    calibrated = (root / 'calibration' / 'model.yaml').is_file()
+    domain = _model_domain(root / ('calibration' if calibrated else 'analysis') / 'model.yaml')
+    if calibrated:
+        lines.append('The flights use the calibrated model (`calibration/model.yaml`): the '
+                     "fitted kinematics at the speed argument that the model's own gaits were "
+                     'measured to fly under the evaluation protocol (`calibration/calibration.png`'
+                     '); the uncalibrated column flies `analysis/model.yaml` as the paper does. '
+                     'The constant-speed flights repeat the calibration protocol (start level at '
+                     '11 m/s, last 20 s), so inside the domain the calibrated error is small by '
+                     'construction; the in-flight changes below are the harder test.')
+        lines.append('')
+        _image(lines, out, root / 'calibration' / 'calibration.png', 'Model calibration')
     if domain:
         lines.append(f'The speed model is valid over {domain[0]:.2f} – {domain[1]:.2f} m/s (the '
-                     'speed range of the merged front); the controller clamps a desired speed '
+                     'speeds its gaits fly); the controller clamps a desired speed '
                      'outside it to the nearest end, with a warning, so those rows measure the '
                      'clamped gait.')
         lines.append('')
     rows = _read_csv(fly / 'speed_table.csv')
+    uncal = {float(r.get('desired_mps', 'nan')): r
+             for r in _read_csv(root / 'fly_uncalibrated' / 'speed_table.csv')}
     if not rows:
         lines.append('*No constant-speed flights found (`fly/speed_table.csv` missing).*')
         lines.append('')
     else:
-        lines.append('| desired m/s | mean m/s | abs. error % | altitude change m '
-                     '| paper mean m/s | paper error % |')
-        lines.append('|---|---|---|---|---|---|')
+        extra = ' uncalibrated error % |' if uncal else ''
+        lines.append('| desired m/s | mean m/s | abs. error % | altitude change m |' + extra
+                     + ' paper mean m/s | paper error % |')
+        lines.append('|---|---|---|---|' + ('---|' if uncal else '') + '---|---|')
         for row in rows:
             desired = float(row.get('desired_mps', 'nan'))
             paper = PAPER_SPEED_TABLE.get(desired)
+            cell = (f" {_fmt(uncal.get(desired, {}).get('abs_error_pct'), 1)} |"
+                    if uncal else '')
             lines.append(
                 f"| {desired:g} | {_fmt(row.get('mean_mps'))} "
                 f"| {_fmt(row.get('abs_error_pct'), 1)}"
-                f" | {_fmt(row.get('altitude_change_m'))} "
-                f"| {paper[0] if paper else '–'} | {paper[1] if paper else '–'} |")
+                f" | {_fmt(row.get('altitude_change_m'))} |{cell}"
+                f" {paper[0] if paper else '–'} | {paper[1] if paper else '–'} |")
         lines.append('')
     _image(lines, out, fly / 'speed_traces.png', 'Speed traces')
     trans = root / 'transitions'

@@ -65,3 +65,19 @@ def test_report_shows_the_front_extension(tmp_path):
     assert '| min_speed | 8.00 | False | – | – | 960 |' in text
     assert 'Extended front: 52 points, 8.10 – 24.90 m/s.' in text
     assert 'nan' not in text.lower()
+
+
+def test_report_of_calibrated_flights_shows_the_uncalibrated_column(tmp_path):
+    _pipeline(tmp_path)
+    cal = tmp_path / 'calibration'
+    cal.mkdir()
+    (cal / 'model.yaml').write_text('speed_domain_mps: [10.7, 17.1]\n')
+    unc = tmp_path / 'fly_uncalibrated'
+    unc.mkdir()
+    (unc / 'speed_table.csv').write_text(
+        'desired_mps,mean_mps,abs_error_pct,altitude_change_m\n8,10.8,35.0,-1\n')
+    text = write_report(tmp_path).read_text()
+    assert '10.70 – 17.10 m/s' in text and 'calibration.png missing' in text
+    assert '| 8 | 9.10 | 13.8 | -2.00 | 35.0 | 10.15 | 27.0 |' in text
+    assert '| 11 | 11.05 | 0.5 | 0.10 | – | 11.23 | 2.0 |' in text
+    assert 'nan' not in text.lower()
