@@ -6,8 +6,8 @@ It reads only files the earlier stages wrote (no ROS): ``optimize/`` (run direct
 (``transitions.png`` and its tables) and, when present, ``baseline/``, ``extend/``
 (``extension.csv``, from ``flap extend``), ``model/`` (``flap analyze`` of the extended
 front), ``calibration/`` (``flap calibrate``: the model the flights use) and
-``fly_uncalibrated/`` (the same flights with the uncalibrated model). A stage that is missing is named in the report rather than silently
-skipped.
+``fly_uncalibrated/`` (the same flights with the uncalibrated model). A stage that is
+missing is named in the report rather than silently skipped.
 """
 
 from __future__ import annotations
