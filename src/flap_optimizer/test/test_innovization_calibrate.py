@@ -7,7 +7,6 @@ import pytest
 
 from flap_optimizer.innovization.calibrate import (
     calibrate_model,
-    longest_increasing,
     plot_calibration,
     write_calibration_csv,
 )
@@ -49,27 +48,24 @@ class Evaluator:
         return out
 
 
-def test_longest_increasing_subsequence():
-    assert longest_increasing([1.0, 3.0, 2.0, 4.0, 0.0, 5.0]) == [0, 1, 3, 5]
-    assert longest_increasing([]) == []
-    assert longest_increasing([2.0, 2.005, 3.0], min_gap=0.01) == [0, 2]
-
-
-def test_calibration_inverts_the_flown_speed_inside_one_valid_stretch(tmp_path):
+def test_calibration_inverts_the_flown_speed_without_crossing_a_crash(tmp_path):
     protocol = EvaluationProtocol()
     model, rows = calibrate_model(_model(), Evaluator(), protocol, points=41)
-    assert len(rows) == 41
+    assert len(rows) == 41 and sum(not r['valid'] for r in rows) == 3  # 12.25, 12.5, 12.75
     lo, hi = model.speed_domain_mps
-    # the longest valid stretch is 13-20; the dip above 18 (0.8 - 1.5 < 0) is dropped
-    assert lo == pytest.approx(0.8 * 13.0 + 1.0) and hi == pytest.approx(0.8 * 18.0 + 1.0)
-    for v in (12.0, 13.3, 15.0):
+    assert lo == pytest.approx(0.8 * 10.0 + 1.0) and hi == pytest.approx(0.8 * 18.0 + 1.0)
+    for v in (9.5, 10.5, 12.0, 13.3, 15.0):
         a = _argument(model.kinematics(v))
         assert 0.8 * a + 1.0 == pytest.approx(v, abs=1e-9)
+    # 10.6-11.4 m/s would need the crashed arguments: the nearest measured flight instead
+    assert _argument(model.kinematics(10.7)) == pytest.approx(12.0)
+    assert _argument(model.kinematics(11.3)) == pytest.approx(13.0)
+    # above 18 the speed falls again (0.8 - 1.5 < 0): 15.4 is flown at ~17.5, not on the dip
+    assert _argument(model.kinematics(15.4)) == pytest.approx(18.0)
     assert model.metadata['fit_speed_domain_mps'] == [10.0, 20.0]
-    assert not any(r['kept'] for r in rows if r['status'] == 'invalid')
     text = write_calibration_csv(rows, tmp_path / 'c.csv').read_text()
-    assert 'nan' not in text.lower() and text.count('True') == sum(r['kept'] for r in rows)
-    assert plot_calibration(rows, tmp_path / 'c.png').stat().st_size > 0
+    assert 'nan' not in text.lower() and text.count('False') == 3
+    assert plot_calibration(rows, model, tmp_path / 'c.png').stat().st_size > 0
     with pytest.raises(ValueError, match='already calibrated'):
         calibrate_model(model, Evaluator(), protocol)
 
@@ -79,7 +75,7 @@ def test_calibration_refuses_a_model_that_flies_nothing():
         def __call__(self, genes):
             return [EvaluationResult(5.0, 1.0, 1.0, -50.0, 50.0, 20.0, 9.0, 'invalid', 'pitch')
                     for _ in np.atleast_2d(genes)]
-    with pytest.raises(ValueError, match='only 0 of 9 model gaits fly'):
+    with pytest.raises(ValueError, match='only 0 of 9 model gaits fly a valid flight'):
         calibrate_model(_model(), Crash(), EvaluationProtocol(), points=9)
     with pytest.raises(ValueError, match=r'points=1 outside the allowed range \[2, 10000\]'):
         calibrate_model(_model(), Crash(), EvaluationProtocol(), points=1)
@@ -105,7 +101,7 @@ def test_calibrate_command_with_the_real_engine(tmp_path):
                               '--window-s', '1'])
     assert args.func(args) == 0
     cal = load_gait_model(tmp_path / 'cal' / 'model.yaml')
-    speed, argument = cal.calibration
-    assert len(speed) == 5 and argument == (11.0, 11.5, 12.0, 12.5, 13.0)
-    assert 13.0 < speed[0] < speed[-1] < 15.0
+    argument, speed, valid = cal.calibration
+    assert argument == (11.0, 11.5, 12.0, 12.5, 13.0) and all(valid)
+    assert 13.0 < speed[0] < speed[-1] < 15.0 and list(speed) == sorted(speed)
     assert (tmp_path / 'cal' / 'calibration.png').stat().st_size > 0

@@ -195,28 +195,38 @@ def test_dataclass_validation():
 
 
 def _calibrated() -> GaitModel:
+    """Measured: arguments 6..14 fly 7, 9, 11, 10, crash, 12, 15, 13, 16 m/s."""
     base = _model()
-    return GaitModel((7.0, 20.0), base.parameters, base.metadata,
-                     ((7.0, 12.0, 20.0), (6.0, 13.0, 21.0)))
+    argument = (6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 13.0, 14.0)
+    speed = (7.0, 9.0, 11.0, 10.0, 0.0, 12.0, 15.0, 13.0, 16.0)
+    valid = (True, True, True, True, False, True, True, True, True)
+    return GaitModel((7.0, 16.0), base.parameters, base.metadata, (argument, speed, valid))
 
 
-def test_calibrated_model_maps_speed_to_its_argument_and_round_trips(tmp_path):
+def test_calibrated_model_interpolates_adjacent_valid_measurements_only(tmp_path):
     model = _calibrated()
-    assert model.argument(12.0) == 13.0 and model.argument(9.5) == pytest.approx(9.5)
-    assert model.argument(3.0) == 6.0 and model.argument(30.0) == 21.0  # clamped first
-    uncal = _model()
-    np.testing.assert_array_equal(model.kinematics(16.0), uncal.kinematics(17.0))
+    assert model.argument(8.0) == pytest.approx(6.5)
+    # 10.5 is bracketed by (7, 8) -> 7.75 and by (8, 9) -> 8.5: the one nearer 10.5 wins
+    assert model.argument(10.5) == pytest.approx(8.5)
+    # 11.5 lies between 11 (arg 8) and 12 (arg 11) but no adjacent valid pair brackets it
+    # (argument 10 crashed): the nearest measured speed's argument, never one in between
+    assert model.argument(11.4) == 8.0 and model.argument(11.6) == 11.0
+    # 14 is bracketed by (11, 12), (12, 13) and (13, 14): 11.67, 12.5, 13.33; nearest: 13.33
+    assert model.argument(14.0) == pytest.approx(13.0 + 1.0 / 3.0)
+    assert model.argument(3.0) == 6.0 and model.argument(30.0) == 14.0  # clamped first
+    np.testing.assert_array_equal(model.kinematics(16.0), _model().kinematics(14.0))
     save_gait_model(model, tmp_path / 'm.yaml')
     loaded = load_gait_model(tmp_path / 'm.yaml')
     assert loaded.calibration == model.calibration and 'calibration' not in loaded.metadata
-    np.testing.assert_array_equal(loaded.kinematics(10.0), model.kinematics(10.0))
+    for v in (7.3, 10.5, 11.6, 15.9):
+        np.testing.assert_array_equal(loaded.kinematics(v), model.kinematics(v))
 
 
 @pytest.mark.parametrize('calibration, text', [
-    (((7.0,), (6.0,)), 'at least 2'),
-    (((7.0, 20.0), (6.0, 6.0)), 'argument_mps must be finite and strictly increasing'),
-    (((7.0, math.nan, 20.0), (1.0, 2.0, 3.0)), 'speed_mps must be finite'),
-    (((7.0, 19.0), (6.0, 21.0)), r'must be the calibrated range \[7.0, 19.0\]'),
+    (((7.0, 8.0), (7.0, 20.0), (True, False)), 'at least 2 valid points'),
+    (((7.0, 7.0), (7.0, 20.0), (True, True)), 'argument_mps must be strictly increasing'),
+    (((7.0, 8.0, 9.0), (7.0, math.nan, 20.0), (True, True, True)), 'every number finite'),
+    (((7.0, 8.0), (7.0, 19.0), (True, True)), r'range of its valid speeds \[7.0, 19.0\]'),
 ])
 def test_bad_calibration_is_named(calibration, text):
     with pytest.raises(ValueError, match=text):
@@ -228,6 +238,11 @@ def test_malformed_calibration_in_yaml_is_named(tmp_path):
     data['calibration'] = {'speed_mps': [6.0, 28.0]}
     with pytest.raises(ValueError, match='calibration must be a mapping with lists'):
         load_gait_model(_write(tmp_path, data))
-    data['calibration'] = {'speed_mps': [6.0, 28.0], 'argument_mps': [1.0, 'x']}
+    data['calibration'] = {'argument_mps': [1.0, 'x'], 'speed_mps': [6.0, 28.0],
+                           'valid': [True, True]}
     with pytest.raises(ValueError, match='calibration.argument_mps must be a number'):
+        load_gait_model(_write(tmp_path, data))
+    data['calibration'] = {'argument_mps': [1.0, 2.0], 'speed_mps': [6.0, 28.0],
+                           'valid': [1, 0]}
+    with pytest.raises(ValueError, match='calibration.valid must be a list of booleans'):
         load_gait_model(_write(tmp_path, data))

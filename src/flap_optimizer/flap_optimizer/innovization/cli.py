@@ -191,9 +191,9 @@ def register_calibrate(subparsers: Any) -> None:
     p = subparsers.add_parser(
         'calibrate', help="measure which speed a gait model's gaits fly; write the inverse",
         description="Fly the model's gaits at --points speed arguments over its domain with "
-        'the batch engine (the evaluation protocol), keep the longest run of valid flights '
-        'whose speed increases with the argument, and write DIR/model.yaml, which flies for a '
-        'desired speed the fitted kinematics measured to fly it, plus calibration.csv/.png.')
+        'the batch engine (the evaluation protocol) and write DIR/model.yaml holding the '
+        'measurements, which flies for a desired speed the fitted kinematics measured to fly '
+        'it, plus calibration.csv/.png.')
     p.add_argument('model', type=Path, help='model.yaml from flap analyze')
     p.add_argument('--out', required=True, type=Path, help='output directory')
     p.add_argument('--points', type=int, default=81, help='arguments evaluated')
@@ -222,10 +222,10 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     save_gait_model(calibrated, args.out / 'model.yaml')
     write_calibration_csv(rows, args.out / 'calibration.csv')
-    plot_calibration(rows, args.out / 'calibration.png')
+    plot_calibration(rows, calibrated, args.out / 'calibration.png')
     lo, hi = calibrated.speed_domain_mps
-    kept = sum(1 for r in rows if r['kept'])
-    print(f'calibrated {args.model}: {kept}/{len(rows)} gaits kept, domain {lo:.2f}-{hi:.2f} '
+    kept = sum(1 for r in rows if r['valid'])
+    print(f'calibrated {args.model}: {kept}/{len(rows)} gaits fly, domain {lo:.2f}-{hi:.2f} '
           f'm/s (fitted on {model.speed_domain_mps[0]:.2f}-{model.speed_domain_mps[1]:.2f}); '
           f'wrote {args.out}/model.yaml')
     return 0

@@ -16,12 +16,15 @@ YAML layout (``format: flap-gait-model/1``)::
 
 Extra top-level keys (``source``, ``selection``...) are kept as ``metadata``.
 
-A *calibrated* model (``flap calibrate``) also holds ``calibration: {speed_mps: [...],
-argument_mps: [...]}``: the mean speeds that the model's own gaits flew in the simulator under
-the evaluation protocol, against the speed argument that produced them, both increasing. Its
-``speed_domain_mps`` is then the flown range, and ``kinematics(v)`` evaluates the polynomials at
-the argument interpolated for ``v``: a feed-forward inverse of the regression's bias, still the
-fitted kinematics (the arguments stay inside ``fit_speed_domain_mps``, the Pareto set's range).
+A *calibrated* model (``flap calibrate``) also holds ``calibration: {argument_mps: [...],
+speed_mps: [...], valid: [...]}``: the mean speed that the model's own gait at each argument
+(increasing) flew in the simulator under the evaluation protocol, and whether that flight was
+valid (no guard tripped). Its ``speed_domain_mps`` is then the range of the valid speeds, and
+``kinematics(v)`` evaluates the polynomials at the argument measured to fly ``v``: linear
+interpolation between two *adjacent* valid measurements that bracket ``v`` (never across a crash
+or a skipped point), the bracket whose argument is nearest ``v`` itself when several do (the
+fitted trend's own choice), else the valid measurement of nearest speed. A feed-forward inverse
+of the regression's bias; the arguments stay inside the fitted domain.
 """
 
 from __future__ import annotations
@@ -116,8 +119,8 @@ class GaitModel:
     speed_domain_mps: tuple[float, float]
     parameters: Mapping[str, ParameterModel]
     metadata: Mapping[str, Any] = field(default_factory=dict)
-    #: ``(speed_mps, argument_mps)``, both strictly increasing, or None (see the module doc)
-    calibration: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+    #: ``(argument_mps increasing, speed_mps, valid)`` measured, or None (see the module doc)
+    calibration: tuple[tuple[float, ...], tuple[float, ...], tuple[bool, ...]] | None = None
 
     def __post_init__(self) -> None:
         """Check the domain, the calibration, and that ``parameters`` names each gene once."""
@@ -142,27 +145,30 @@ class GaitModel:
             self, 'parameters', {name: self.parameters[name] for name in GENE_NAMES})
         object.__setattr__(self, 'metadata', dict(self.metadata))
         if self.calibration is not None:
-            speed, argument = (tuple(float(v) for v in a) for a in self.calibration)
-            if len(speed) != len(argument) or len(speed) < 2:
-                raise ValueError('calibration needs at least 2 (speed, argument) pairs of equal '
-                                 f'length, got {len(speed)} and {len(argument)}')
-            for name, values in (('speed_mps', speed), ('argument_mps', argument)):
-                if not all(math.isfinite(v) for v in values) or any(
-                        b <= a for a, b in zip(values, values[1:], strict=False)):
-                    raise ValueError(f'calibration.{name} must be finite and strictly '
-                                     'increasing')
-            if (speed[0], speed[-1]) != (lo, hi):
-                raise ValueError(f"a calibrated model's speed_domain_mps must be the calibrated "
-                                 f'range [{speed[0]}, {speed[-1]}], got [{lo}, {hi}]')
-            object.__setattr__(self, 'calibration', (speed, argument))
+            object.__setattr__(self, 'calibration', _checked_calibration(self.calibration,
+                                                                         (lo, hi)))
 
     def argument(self, speed_mps: float) -> float:
         """The polynomials' argument for ``speed_mps`` (clamped): itself unless calibrated."""
         v, _ = self.clamp_speed(speed_mps)
         if self.calibration is None:
             return v
-        speed, argument = self.calibration
-        return float(np.interp(v, speed, argument))
+        argument, speed, valid = self.calibration
+        best: float | None = None
+        for i in range(len(argument) - 1):
+            if not (valid[i] and valid[i + 1]):
+                continue
+            s0, s1 = speed[i], speed[i + 1]
+            if not min(s0, s1) <= v <= max(s0, s1):
+                continue
+            a = argument[i] if s1 == s0 else (
+                argument[i] + (v - s0) / (s1 - s0) * (argument[i + 1] - argument[i]))
+            if best is None or abs(a - v) < abs(best - v):
+                best = a
+        if best is None:  # between stretches of valid flights: the nearest measured speed
+            k = min((i for i in range(len(speed)) if valid[i]), key=lambda i: abs(speed[i] - v))
+            best = argument[k]
+        return float(best)
 
     def clamp_speed(self, speed_mps: float) -> tuple[float, bool]:
         """Clamp ``speed_mps`` into the domain; return ``(clamped, was_clamped)``.
@@ -213,8 +219,9 @@ def model_to_dict(model: GaitModel) -> dict[str, Any]:
             'cv_rmse': _plain_float(p.cv_rmse),
         }
     if model.calibration is not None:
-        data['calibration'] = {'speed_mps': list(model.calibration[0]),
-                               'argument_mps': list(model.calibration[1])}
+        argument, speed, valid = model.calibration
+        data['calibration'] = {'argument_mps': list(argument), 'speed_mps': list(speed),
+                               'valid': list(valid)}
     for key, value in model.metadata.items():
         if key not in data:
             data[key] = value
@@ -264,12 +271,17 @@ def model_from_dict(data: Any) -> GaitModel:
     calibration = None
     if data.get('calibration') is not None:
         cal = data['calibration']
-        if not isinstance(cal, Mapping) or not all(
-                isinstance(cal.get(k), (list, tuple)) for k in ('speed_mps', 'argument_mps')):
-            raise ValueError('calibration must be a mapping with lists speed_mps and '
-                             'argument_mps')
-        calibration = tuple(tuple(_as_float(v, f'calibration.{k}') for v in cal[k])
-                            for k in ('speed_mps', 'argument_mps'))
+        keys = ('argument_mps', 'speed_mps', 'valid')
+        if not isinstance(cal, Mapping) or not all(isinstance(cal.get(k), (list, tuple))
+                                                   for k in keys):
+            raise ValueError('calibration must be a mapping with lists argument_mps, speed_mps '
+                             'and valid')
+        if not all(isinstance(v, bool) for v in cal['valid']):
+            raise ValueError('calibration.valid must be a list of booleans')
+        calibration = (tuple(_as_float(v, 'calibration.argument_mps')
+                             for v in cal['argument_mps']),
+                       tuple(_as_float(v, 'calibration.speed_mps') for v in cal['speed_mps']),
+                       tuple(cal['valid']))
     metadata = {k: v for k, v in data.items()
                 if k not in ('format', 'speed_domain_mps', 'parameters', 'calibration')}
     return GaitModel(speed_domain_mps=(domain_f[0], domain_f[1]), parameters=models,
@@ -297,6 +309,31 @@ def save_gait_model(model: GaitModel, path: str | Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     text = yaml.safe_dump(model_to_dict(model), sort_keys=False, default_flow_style=None)
     path.write_text(text, encoding='utf-8')
+
+
+def _checked_calibration(calibration: Any, domain: tuple[float, float]
+                         ) -> tuple[tuple[float, ...], tuple[float, ...], tuple[bool, ...]]:
+    """Validate ``(argument, speed, valid)``; the domain must be the valid speeds' range."""
+    try:
+        argument, speed, valid = calibration
+    except (TypeError, ValueError):
+        raise ValueError('calibration must be (argument_mps, speed_mps, valid)') from None
+    argument = tuple(float(v) for v in argument)
+    speed = tuple(float(v) for v in speed)
+    valid = tuple(bool(v) for v in valid)
+    if not len(argument) == len(speed) == len(valid) or sum(valid) < 2:
+        raise ValueError('calibration needs argument_mps, speed_mps and valid of equal length '
+                         f'with at least 2 valid points, got {len(argument)}, {len(speed)}, '
+                         f'{len(valid)} ({sum(valid)} valid)')
+    if not all(math.isfinite(v) for v in argument + speed) or any(
+            b <= a for a, b in zip(argument, argument[1:], strict=False)):
+        raise ValueError('calibration: argument_mps must be strictly increasing and every '
+                         'number finite')
+    flown = [s for s, ok in zip(speed, valid, strict=True) if ok]
+    if (min(flown), max(flown)) != domain:
+        raise ValueError(f"a calibrated model's speed_domain_mps must be the range of its valid "
+                         f'speeds [{min(flown)}, {max(flown)}], got [{domain[0]}, {domain[1]}]')
+    return argument, speed, valid
 
 
 def _plain_float(value: float) -> float | None:
