@@ -5,12 +5,9 @@ import argparse
 import numpy as np
 import pytest
 
-from flap_optimizer.innovization.calibrate import (
-    calibrate_model,
-    plot_calibration,
-    write_calibration_csv,
-)
+from flap_optimizer.innovization.calibrate import calibrate_model, write_calibration_csv
 from flap_optimizer.innovization.cli import register_calibrate
+from flap_optimizer.innovization.figures import plot_calibration
 from flap_sim.core.gait_model import GaitModel, ParameterModel, load_gait_model
 from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER, GENE_NAMES
 from flap_sim.core.protocol import EvaluationProtocol, EvaluationResult

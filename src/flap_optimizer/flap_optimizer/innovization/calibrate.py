@@ -21,8 +21,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from flap_optimizer.innovization.baseline import Evaluator
 from flap_sim.core.gait_model import GaitModel
@@ -73,34 +71,4 @@ def write_calibration_csv(rows: Sequence[dict[str, Any]], path: Path) -> Path:
         for row in rows:
             writer.writerow([repr(v) if isinstance(v, float) else v
                              for v in (row[c] for c in columns)])
-    return path
-
-
-def plot_calibration(rows: Sequence[dict[str, Any]], model: GaitModel, path: Path) -> Path:
-    """Flown speed against the model's argument, and the inverse the calibrated model uses."""
-    fig = Figure(figsize=(6.4, 4.6), layout='constrained')
-    ax = fig.add_subplot()
-    a = np.array([r['argument_mps'] for r in rows])
-    v = np.array([r['speed_mps'] for r in rows])
-    level = np.array([r['status'] == 'ok' for r in rows])
-    invalid = np.array([r['status'] == STATUS_INVALID for r in rows])
-    ax.plot(a, a, color='0.6', linestyle='--', linewidth=1.0, label='flown = argument')
-    lo, hi = model.speed_domain_mps
-    wanted = np.linspace(lo, hi, 400)
-    chosen = np.array([model.argument(w) for w in wanted])
-    ax.plot(chosen, wanted, '.', color='tab:blue', markersize=2.5,
-            label='used for a desired speed (inverse)')
-    ax.scatter(a[level], v[level], s=18, color='tab:green', zorder=3, label='level (band ≤ 1 m)')
-    ax.scatter(a[~level & ~invalid], v[~level & ~invalid], s=18, color='tab:orange', zorder=3,
-               label='not level')
-    ax.scatter(a[invalid], v[invalid], s=18, marker='x', color='tab:red', zorder=3,
-               label='invalid (guard)')
-    ax.set_xlabel('model speed argument [m/s]')
-    ax.set_ylabel('mean speed flown [m/s]')
-    ax.set_title('Gait model calibration (evaluation protocol)')
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    FigureCanvasAgg(fig)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
     return path

@@ -205,11 +205,8 @@ def register_calibrate(subparsers: Any) -> None:
 
 def _run_calibrate(args: argparse.Namespace) -> int:
     from flap_optimizer.innovization.baseline import default_evaluator
-    from flap_optimizer.innovization.calibrate import (
-        calibrate_model,
-        plot_calibration,
-        write_calibration_csv,
-    )
+    from flap_optimizer.innovization.calibrate import calibrate_model, write_calibration_csv
+    from flap_optimizer.innovization.figures import plot_calibration
     from flap_sim.core.gait_model import load_gait_model, save_gait_model
     from flap_sim.core.protocol import EvaluationProtocol
 

@@ -1,4 +1,5 @@
-"""The analysis figures: merged front (Fig. 1), parameters vs speed (Fig. 2), baseline check.
+"""The analysis figures: merged front (Fig. 1), parameters vs speed (Fig. 2), baseline check,
+model calibration.
 
 Matplotlib is driven through its object API on the non-interactive Agg canvas, so figures are
 written headless and nothing global (pyplot state, the backend) is touched.
@@ -8,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -22,7 +24,9 @@ from flap_optimizer.innovization.paper import (
     symbol,
     to_display,
 )
+from flap_sim.core.gait_model import GaitModel
 from flap_sim.core.kinematics import GENE_NAMES
+from flap_sim.core.protocol import STATUS_INVALID
 
 _MARKERS = {'max_speed': 'o', 'min_speed': 's'}
 
@@ -132,3 +136,31 @@ def _run_colours(n: int) -> list[tuple[float, float, float, float]]:
 
     cmap = colormaps['tab10' if n <= 10 else 'tab20']
     return [cmap(i % cmap.N) for i in range(max(n, 1))]
+
+
+def plot_calibration(rows: Sequence[dict[str, Any]], model: GaitModel,
+                     path: str | Path) -> Path:
+    """Flown speed against the model's argument, and the inverse the calibrated model uses."""
+    fig = Figure(figsize=(6.4, 4.6), layout='constrained')
+    ax = fig.add_subplot()
+    a = np.array([r['argument_mps'] for r in rows])
+    v = np.array([r['speed_mps'] for r in rows])
+    level = np.array([r['status'] == 'ok' for r in rows])
+    invalid = np.array([r['status'] == STATUS_INVALID for r in rows])
+    ax.plot(a, a, color='0.6', linestyle='--', linewidth=1.0, label='flown = argument')
+    lo, hi = model.speed_domain_mps
+    wanted = np.linspace(lo, hi, 400)
+    chosen = np.array([model.argument(w) for w in wanted])
+    ax.plot(chosen, wanted, '.', color='tab:blue', markersize=2.5,
+            label='used for a desired speed (inverse)')
+    ax.scatter(a[level], v[level], s=18, color='tab:green', zorder=3, label='level (band ≤ 1 m)')
+    ax.scatter(a[~level & ~invalid], v[~level & ~invalid], s=18, color='tab:orange', zorder=3,
+               label='not level')
+    ax.scatter(a[invalid], v[invalid], s=18, marker='x', color='tab:red', zorder=3,
+               label='invalid (guard)')
+    ax.set_xlabel('model speed argument [m/s]')
+    ax.set_ylabel('mean speed flown [m/s]')
+    ax.set_title('Gait model calibration (evaluation protocol)')
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, Path(path))
