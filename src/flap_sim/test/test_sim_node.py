@@ -265,6 +265,8 @@ def test_command_moves_joint_states(lock):
     lock.joints.clear()
     lock.cmd.publish(msg)
     lock.wait_state_at(0.2)
+    # joint_states is its own topic: its sample at 0.2 s may arrive after flight_state's
+    assert wait_until(lambda: any(abs(stamp_s(m) - 0.2) < 5e-7 for m in list(lock.joints)), 30)
     js = next(m for m in reversed(lock.joints) if abs(stamp_s(m) - 0.2) < 5e-7)
     np.testing.assert_allclose(js.position, [0.3, 0.3, -0.1, -0.1, 0.2, 0.2], atol=1e-9)
     mid = next(m for m in lock.joints if abs(stamp_s(m) - 0.1) < 5e-7)
