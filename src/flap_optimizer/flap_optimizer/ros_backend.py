@@ -40,7 +40,7 @@ from flap_optimizer.core.config import ExperimentConfig
 from flap_optimizer.core.runner import RunSummary
 from flap_sim.core.protocol import EvaluationProtocol, EvaluationResult
 from flap_sim.orchestrator import NodeProcess, ros_environment, wait_until
-from flap_sim.ros_util import probe_action
+from flap_sim.ros_util import call_in_executor, probe_action
 
 LOG = logging.getLogger(__name__)
 #: How long an in-flight instance's action server may be missing before its goal fails.
@@ -127,10 +127,7 @@ class RosBackend:
 
     def _in_executor(self, fn: Any, *args: Any) -> Any:
         """``fn(*args)`` run on the executor thread (rclpy's ActionClient is not thread-safe)."""
-        task = self.executor.create_task(fn, *args)
-        if not wait_until(task.done, 30.0):
-            raise RuntimeError(f'the executor did not run {fn}')
-        return task.result()
+        return call_in_executor(self.executor, fn, *args)
 
     def alive(self) -> list[Instance]:
         """Instances still in service."""

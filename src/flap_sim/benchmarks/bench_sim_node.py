@@ -49,12 +49,9 @@ class Observer:
 
     def run(self, fn, *args):  # noqa: ANN001, ANN002, ANN201
         """Call ``fn`` in the executor thread (rclpy's ActionClient is not thread-safe)."""
-        from flap_sim.orchestrator import wait_until
+        from flap_sim.ros_util import call_in_executor
 
-        task = self.executor.create_task(fn, *args)
-        if not wait_until(task.done, 30.0):
-            raise RuntimeError(f'{fn} did not run')
-        return task.result()
+        return call_in_executor(self.executor, fn, *args)
 
     def watch(self, ns: str) -> None:
         from flap_msgs.msg import FlightState
@@ -132,16 +129,18 @@ def bench_throughput(obs: Observer, sizes: tuple[int, ...]) -> dict[str, float]:
             raise RuntimeError('evaluate action server not found')
         warm = rng.random((2, 8)) * (DESIGN_UPPER - DESIGN_LOWER) + DESIGN_LOWER
         evaluate_batch(warm, EvaluationProtocol(duration_s=0.1, window_s=0.05), threads=1)
-        for n in (2, *sizes):
+        # warm-up (numba load) of the node, sent until answered (ros_util)
+        genes = DESIGN_LOWER + rng.random((2, 8)) * (DESIGN_UPPER - DESIGN_LOWER)
+        probe_action(obs.run, client, EvaluateKinematics.Goal(
+            individuals=[convert.genes_to_kinematics(g) for g in genes],
+            protocol=convert.protocol_to_msg(EvaluationProtocol(duration_s=0.1, window_s=0.05))),
+            wait_until, 'evaluate warm-up')
+        for n in sizes:
             genes = DESIGN_LOWER + rng.random((n, 8)) * (DESIGN_UPPER - DESIGN_LOWER)
             goal = EvaluateKinematics.Goal(
                 individuals=[convert.genes_to_kinematics(g) for g in genes],
-                protocol=convert.protocol_to_msg(protocol if n > 2 else EvaluationProtocol(
-                    duration_s=0.1, window_s=0.05)))
+                protocol=convert.protocol_to_msg(protocol))
             node_s = local_s = float('inf')
-            if n == 2:  # warm-up (numba load) of the node, sent until answered (ros_util)
-                probe_action(obs.run, client, goal, wait_until, 'evaluate warm-up')
-                continue
             for _ in range(2):  # best of two, alternating (shared machine)
                 start = time.perf_counter()
                 future = obs.run(client.send_goal_async, goal)

@@ -51,6 +51,18 @@ def in_worker(node: Node, pool: ThreadPoolExecutor, fn: Callable[..., Any], *arg
     return future
 
 
+def call_in_executor(executor: Executor, fn: Callable[..., Any], *args: Any,
+                     timeout_s: float = 30.0) -> Any:
+    """Run ``fn(*args)`` on ``executor``'s spin thread (rclpy clients are not thread-safe) and
+    return its result; ``RuntimeError`` if it has not run within ``timeout_s``."""
+    from flap_sim.orchestrator import wait_until
+
+    task = executor.create_task(fn, *args)
+    if not wait_until(task.done, timeout_s):
+        raise RuntimeError(f'the executor did not run {fn} within {timeout_s:g} s')
+    return task.result()
+
+
 #: ``wait(predicate, timeout_s) -> bool``: True once ``predicate()`` holds (spinning as needed).
 Wait = Callable[[Callable[[], bool], float], bool]
 

@@ -103,6 +103,15 @@ def load_front_dir(path: Path) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
     return summary, speed, power
 
 
+def _protocol(args: argparse.Namespace) -> Any:
+    """The evaluation protocol with the ``--duration-s``/``--window-s`` overrides given."""
+    from flap_sim.core.protocol import EvaluationProtocol
+
+    return EvaluationProtocol(**{k: v for k, v in (('duration_s', args.duration_s),
+                                                   ('window_s', args.window_s))
+                                 if v is not None})
+
+
 def _run_baseline(args: argparse.Namespace) -> int:
     from flap_optimizer.innovization.baseline import (
         BaselineSettings,
@@ -111,7 +120,6 @@ def _run_baseline(args: argparse.Namespace) -> int:
         write_baseline_csv,
     )
     from flap_optimizer.innovization.figures import plot_baseline
-    from flap_sim.core.protocol import EvaluationProtocol
 
     targets = parse_targets(args.targets)
     summary, front_speed, front_power = (None, None, None)
@@ -128,9 +136,7 @@ def _run_baseline(args: argparse.Namespace) -> int:
                  evaluations)
     settings = BaselineSettings(evaluations=evaluations, tolerance_mps=args.tolerance_mps,
                                 population=args.population, seed=args.seed)
-    protocol_kw = {k: v for k, v in (('duration_s', args.duration_s),
-                                     ('window_s', args.window_s)) if v is not None}
-    evaluator = default_evaluator(EvaluationProtocol(**protocol_kw), threads=args.threads)
+    evaluator = default_evaluator(_protocol(args), threads=args.threads)
     results = run_baselines(targets, evaluator, settings, front_speed, front_power)
     args.out.mkdir(parents=True, exist_ok=True)
     write_baseline_csv(results, args.out / 'baseline.csv')
@@ -208,12 +214,9 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     from flap_optimizer.innovization.calibrate import calibrate_model, write_calibration_csv
     from flap_optimizer.innovization.figures import plot_calibration
     from flap_sim.core.gait_model import load_gait_model, save_gait_model
-    from flap_sim.core.protocol import EvaluationProtocol
 
     model = load_gait_model(args.model)
-    protocol = EvaluationProtocol(**{k: v for k, v in (('duration_s', args.duration_s),
-                                                       ('window_s', args.window_s))
-                                     if v is not None})
+    protocol = _protocol(args)
     calibrated, rows = calibrate_model(model, default_evaluator(protocol, args.threads),
                                        protocol, points=args.points)
     args.out.mkdir(parents=True, exist_ok=True)

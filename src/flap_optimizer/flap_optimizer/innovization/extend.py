@@ -29,13 +29,14 @@ from pathlib import Path
 
 import numpy as np
 
+from flap_optimizer.core.archive import write_front
 from flap_optimizer.innovization.baseline import (
     BaselineResult,
     BaselineSettings,
     Evaluator,
     optimize_target,
 )
-from flap_optimizer.innovization.runs import FRONT_COLUMNS
+from flap_optimizer.innovization.runs import read_front_csv
 from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER, GENE_NAMES
 
 LOG = logging.getLogger(__name__)
@@ -147,20 +148,6 @@ def extend_side(targets: Sequence[float], front_genes: np.ndarray, front_speed: 
     return results
 
 
-def read_front_genes(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``merged_front.csv`` of an analysis: (genes (n, 8), speed (n,), power (n,))."""
-    try:
-        with path.open(newline='', encoding='utf-8') as handle:
-            rows = list(csv.DictReader(handle))
-        data = np.array([[float(r[c]) for c in FRONT_COLUMNS] for r in rows]).reshape(-1, 10)
-    except (OSError, KeyError, TypeError, ValueError) as err:
-        raise ValueError(f'{path}: not a merged_front.csv: {err}') from None
-    data = data[np.all(np.isfinite(data), axis=1)]
-    if not data.shape[0]:
-        raise ValueError(f'{path}: no front points')
-    return data[:, :8], data[:, 8], data[:, 9]
-
-
 def write_side(results: Sequence[BaselineResult], experiment: str, out_dir: Path,
                seed: int, settings: ExtendSettings) -> Path:
     """One run directory: ``run.json`` and ``front.csv`` of the gaits found."""
@@ -172,12 +159,8 @@ def write_side(results: Sequence[BaselineResult], experiment: str, out_dir: Path
             'evaluations': int(sum(r.evaluations for r in results)),
             'settings': {k: getattr(settings, k) for k in settings.__dataclass_fields__}}
     (out_dir / 'run.json').write_text(json.dumps(meta, indent=2) + '\n', encoding='utf-8')
-    with (out_dir / 'front.csv').open('w', newline='', encoding='utf-8') as handle:
-        writer = csv.writer(handle)
-        writer.writerow(FRONT_COLUMNS)
-        for r in found:
-            writer.writerow([*(repr(float(g)) for g in r.genes), repr(float(r.speed_mps)),
-                             repr(float(r.power_w))])
+    write_front(out_dir / 'front.csv', np.array([r.genes for r in found]).reshape(-1, 8),
+                np.array([r.speed_mps for r in found]), np.array([r.power_w for r in found]))
     return out_dir
 
 
@@ -199,7 +182,12 @@ def write_table(sides: dict[str, list[BaselineResult]], path: Path) -> Path:
 def extend_front(front_csv: Path, out_dir: Path, evaluator: Evaluator,
                  settings: ExtendSettings) -> dict[str, list[BaselineResult]]:
     """Extend the front of ``front_csv`` on both sides; write run directories and the table."""
-    genes, speed, _ = read_front_genes(front_csv)
+    try:
+        genes, speed, _ = read_front_csv(front_csv)  # an analysis' merged_front.csv
+    except OSError as err:
+        raise ValueError(f'{front_csv}: cannot read the front: {err}') from None
+    if not speed.size:
+        raise ValueError(f'{front_csv}: no front points')
     up, down = targets_beyond(float(speed.min()), float(speed.max()), settings)
     LOG.info('front %.2f-%.2f m/s; targets above %s, below %s', speed.min(), speed.max(), up,
              down)
