@@ -132,6 +132,10 @@ def run_flight(spec: FlightSpec) -> Path:
 
     procs = [recorder, sim, controller]
 
+    def recording(topics: tuple[str, ...]) -> bool:
+        return all(any(i.node_name == 'recorder' for i in node.get_subscriptions_info_by_topic(t))
+                   for t in topics)
+
     def call(client, request, what: str) -> None:  # type: ignore[no-untyped-def]
         # pause and reset are idempotent: a request whose response is lost (right after
         # discovery, see flap_sim.ros_util) is sent again, every 5 s for up to 30 s
@@ -158,18 +162,23 @@ def run_flight(spec: FlightSpec) -> Path:
             call(pause, SetBool.Request(data=True), 'pause')
         call(reset, ResetSimulation.Request(initial_speed=float(spec.initial_speed_mps)),
              'reset')
-        # 2. the recorder, subscribed before anything moves
+        # 2. the recorder, subscribed to the sim's topics before anything moves (this node's
+        #    own /flight_state subscription must not count: ask for the recorder's by name)
         recorder.start()
-        if not spin_until(lambda: node.count_subscribers('/flight_state') >= 1
+        if not spin_until(lambda: recording(('/flight_state', '/odom'))
                           or not recorder.running(), 30.0) or not recorder.running():
             raise RuntimeError(f'recorder did not start:\n{recorder.log_text()[-2000:]}')
-        # 3. the controller (its first chunk at t = 0), then the command and the flight
+        # 3. the controller (its first chunk at t = 0), then the command and the flight; the
+        #    recorder finds the controller's topics on its next discovery pass, which a
+        #    lockstep flight (35x real time) would otherwise outrun
         controller.start()
-        if not spin_until(lambda: pub.get_subscription_count() >= 2 or
+        if not spin_until(lambda: (pub.get_subscription_count() >= 2
+                                   and recording(RECORDED_TOPICS)) or
                           not controller.running() or not recorder.running(), 30.0) or not (
                 controller.running() and recorder.running()):
             who = recorder if not recorder.running() else controller  # both read desired_speed
             raise RuntimeError(f'{who.name} not up:\n{who.log_text()[-2000:]}')
+        spin_until(lambda: False, 0.2)  # the publishers match the recorder's readers too
         latest['t'] = 0.0
         steps = list(spec.schedule)
         chunks = {'n': 0, 't': -1.0}  # chunks seen, latest chunk start (the controller's time)
