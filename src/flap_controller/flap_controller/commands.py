@@ -4,6 +4,11 @@
 processes in their own ROS domain, publishes ``/desired_speed`` (at the schedule's simulation
 times), stops everything after ``--duration`` simulated seconds and computes every number from
 the recorded bag (``flap bag-analyze`` does the same for any flight bag).
+
+Schedule times are kept in simulation time, not by watching ``/clock``: a lockstep or fast sim
+runs 30-40x real time and this process can lag it by seconds. The sim is told to pause itself at
+the next schedule time (its ``pause_at_s`` parameter); the command is published there, and the
+sim resumes once the controller has taken it (its ``/model_speed`` answer).
 """
 
 from __future__ import annotations
@@ -68,8 +73,10 @@ def _params(pairs: list[str]) -> list[str]:
 def run_flight(spec: FlightSpec) -> Path:
     """Fly ``spec`` with real nodes and return its bag path (raises RuntimeError on failure)."""
     import rclpy
+    from rcl_interfaces.srv import SetParameters
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
     from rclpy.qos import DurabilityPolicy, QoSProfile
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64
@@ -119,6 +126,9 @@ def run_flight(spec: FlightSpec) -> Path:
     node.create_subscription(FlightState, '/flight_state', on_state, 10)
     pub = node.create_publisher(Float64, '/desired_speed', QoSProfile(
         depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    taken = {'n': 0}  # /model_speed messages: the controller answers each desired speed
+    node.create_subscription(Float64, '/model_speed', lambda m: taken.update(n=taken['n'] + 1),
+                             QoSProfile(depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL))
 
     def spin_until(pred, timeout_s: float) -> bool:  # type: ignore[no-untyped-def]
         deadline = time.monotonic() + timeout_s
@@ -137,16 +147,23 @@ def run_flight(spec: FlightSpec) -> Path:
                    for t in topics)
 
     def call(client, request, what: str) -> None:  # type: ignore[no-untyped-def]
-        # pause and reset are idempotent: a request whose response is lost (right after
-        # discovery, see flap_sim.ros_util) is sent again, every 5 s for up to 30 s
+        # pause, reset and parameter sets are idempotent: a request whose response is lost
+        # (right after discovery, see flap_sim.ros_util) is sent again, every 5 s for up to 30 s
         try:
             response = until_answered(lambda: client.call_async(request), spin_until,
                                       f'sim {what}', timeout_s=30.0, attempt_s=5.0,
                                       forget=client.remove_pending_request)
         except TimeoutError as err:
             raise RuntimeError(str(err)) from None
-        if not response.success:
-            raise RuntimeError(f'sim {what} failed: {response.message}')
+        ok, message = ((response.results[0].successful, response.results[0].reason)
+                       if isinstance(response, SetParameters.Response)
+                       else (response.success, response.message))
+        if not ok:
+            raise RuntimeError(f'sim {what} failed: {message}')
+
+    def pause_at(t_s: float) -> None:
+        param = Parameter('pause_at_s', Parameter.Type.DOUBLE, float(t_s)).to_parameter_msg()
+        call(params, SetParameters.Request(parameters=[param]), f'pause_at_s {t_s:g}')
 
     try:
         # 1. the sim, paused at once and reset: the recorded flight starts at t = 0, level at
@@ -154,7 +171,8 @@ def run_flight(spec: FlightSpec) -> Path:
         sim.start()
         reset = node.create_client(ResetSimulation, '/reset')
         pause = node.create_client(SetBool, '/pause')
-        if not spin_until(lambda: (reset.service_is_ready() and pause.service_is_ready())
+        params = node.create_client(SetParameters, '/sim/set_parameters')
+        if not spin_until(lambda: all(c.service_is_ready() for c in (reset, pause, params))
                           or not sim.running(), 30.0) or not sim.running():
             raise RuntimeError(f'sim did not start:\n{sim.log_text()[-2000:]}')
         running = spec.mode != 'lockstep'
@@ -181,6 +199,10 @@ def run_flight(spec: FlightSpec) -> Path:
         spin_until(lambda: False, 0.2)  # the publishers match the recorder's readers too
         latest['t'] = 0.0
         steps = list(spec.schedule)
+        # where the sim pauses itself: each later schedule time, then the end
+        stops = sorted({t for t, _ in steps[1:] if 0.0 < t < spec.duration_s}
+                       | {spec.duration_s})
+        pause_at(stops[0])
         chunks = {'n': 0, 't': -1.0}  # chunks seen, latest chunk start (the controller's time)
 
         def on_chunk(msg: JointTrajectory) -> None:
@@ -198,7 +220,7 @@ def run_flight(spec: FlightSpec) -> Path:
             spin_until(lambda: False, 0.2)  # delivered to the sim too
             call(pause, SetBool.Request(data=False), 'resume')
         deadline = time.monotonic() + spec.wall_timeout_s
-        while latest['t'] < spec.duration_s:
+        while latest['t'] < spec.duration_s - 1e-6:
             if _STOP.is_set():
                 raise RuntimeError('interrupted')
             executor.spin_once(timeout_sec=0.05)
@@ -206,8 +228,18 @@ def run_flight(spec: FlightSpec) -> Path:
                 LOG.warning('flight %s: %s (stopped)', spec.name, invalid['reason'])
                 spec.note = invalid['reason']
                 break
-            while steps and latest['t'] >= steps[0][0]:
-                pub.publish(Float64(data=float(steps.pop(0)[1])))
+            if latest['t'] >= stops[0] - 1e-6:  # paused there: command, then on to the next
+                stops.pop(0)
+                before, sent = taken['n'], 0
+                while steps and steps[0][0] <= latest['t'] + 1e-6:
+                    pub.publish(Float64(data=float(steps.pop(0)[1])))
+                    sent += 1
+                if sent and not spin_until(lambda n=before + sent: taken['n'] >= n, 10.0):
+                    LOG.warning('flight %s: the controller did not answer the command at '
+                                '%.3f s within 10 s', spec.name, latest['t'])
+                if stops:
+                    pause_at(stops[0])
+                    call(pause, SetBool.Request(data=False), 'resume')
             for p in procs:
                 if not p.running():
                     raise RuntimeError(f'{p.name} exited early (rc {p.process.returncode}):\n'

@@ -11,6 +11,7 @@ time under ``use_sim_time``). SIGINT/SIGTERM close the bag cleanly.
 
 from __future__ import annotations
 
+import atexit
 import importlib
 
 from rclpy.clock import Clock, ClockType
@@ -47,6 +48,10 @@ class RecorderNode(Node):
         self.wanted = {self._resolve(t) for t in self.config.topics}
         self.writer = SplitBagWriter(self.config.output, make_typestore(),
                                      self.config.split_period_s)
+        # the bag is closed at interpreter exit too (close is idempotent): a signal that lands
+        # while this constructor runs, or a shutdown that never reaches destroy_node, still
+        # leaves a complete bag
+        atexit.register(self.writer.close)
         self._subs: dict[str, object] = {}
         self._warned: set[str] = set()
         self.count = 0
@@ -103,6 +108,7 @@ class RecorderNode(Node):
     def destroy_node(self) -> None:
         """Close the bag (flush the last file, final metadata.yaml), then destroy."""
         self.writer.close()
+        atexit.unregister(self.writer.close)
         self.get_logger().info(f'bag closed: {self.count} messages in {self.config.output}')
         super().destroy_node()
 

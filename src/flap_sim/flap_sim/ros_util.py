@@ -116,29 +116,46 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None,
     A node whose constructor raises ``ValueError`` (invalid parameters) exits with code 2 after
     logging the message, which names the parameter and its allowed range. ``executor_factory``
     builds the executor (long work goes to a worker thread through ``in_worker``).
+
+    Each cleanup step runs even when the one before it fails: a signal shuts the context down
+    under the executor, after which its shutdown may raise, and a node's ``destroy_node`` (the
+    recorder closes its bag there) must still run.
     """
     rclpy.init(args=args)
     node: Node | None = None
     executor: Executor | None = None
     code = 0
     try:
-        try:
-            node = factory()
-            executor = executor_factory()
-            executor.add_node(node)
-            executor.spin()
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        except ValueError as err:
-            rclpy.logging.get_logger('flap').fatal(str(err))
-            code = 2
-        finally:
-            if executor is not None:
-                executor.shutdown()
-            if node is not None:
-                node.destroy_node()
-            rclpy.try_shutdown()
-    except RuntimeError as err:  # rclpy's RCLError: SIGTERM can invalidate the context mid-spin
-        if rclpy.ok() and 'context is not valid' not in str(err):  # or during the cleanup
+        node = factory()
+        executor = executor_factory()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as err:
+        rclpy.logging.get_logger('flap').fatal(str(err))
+        code = 2
+    except RuntimeError as err:  # rclpy's RCLError: a signal can invalidate the context mid-spin
+        if rclpy.ok() and 'context is not valid' not in str(err):
             raise
+    finally:
+        steps = (executor.shutdown if executor is not None else None,
+                 node.destroy_node if node is not None else None, rclpy.try_shutdown)
+        errors = [err for step in steps if step is not None
+                  and (err := _cleanup_step(step)) is not None]
+        if errors:
+            raise errors[0]  # a real failure, after every step has had its turn
     return code
+
+
+def _cleanup_step(step: Callable[[], object]) -> BaseException | None:
+    """Run one shutdown step; return what it raised, unless that was the expected shutdown race
+    (a context already gone, or a second signal), which is absorbed."""
+    try:
+        step()
+    except KeyboardInterrupt:
+        return None
+    except RuntimeError as err:
+        if rclpy.ok() and 'context is not valid' not in str(err):
+            return err
+    return None

@@ -10,7 +10,8 @@ false when several instances share a domain):
 * subscribes ``joint_command`` (trajectory_msgs/JointTrajectory, see core/trajectory.py) and
   ``wing_kinematics`` (flap_msgs/WingKinematics: fly the analytic gait, evaluated at the sim time
   since the last reset, until the next joint_command);
-* services ``reset`` (flap_msgs/ResetSimulation), ``pause`` (std_srvs/SetBool), ``step``
+* services ``reset`` (flap_msgs/ResetSimulation), ``pause`` (std_srvs/SetBool; the parameter
+  ``pause_at_s`` makes the flight pause itself at a sim time), ``step``
   (flap_msgs/StepSimulation, only while paused, ignores lockstep coverage);
 * action ``evaluate`` (flap_msgs/EvaluateKinematics) via ``evaluate_batch`` in chunks.
 
@@ -239,8 +240,21 @@ class SimNode(Node):
             n = self.buffer_steps(cfg.fast_chunk_steps)
         else:
             n = cfg.fast_chunk_steps
-        if n > 0:  # realtime: steps left undone are caught up next tick (capped above)
+        left = self.steps_to_pause()
+        if 0 < left <= n:  # stop exactly there (in every mode), pause, and say so
+            if self.advance(left, math.inf) == left:
+                self.paused = True
+                self.publish(force=True)
+                self._anchor()
+        elif n > 0:  # realtime: steps left undone are caught up next tick (capped above)
             self.advance(n, TICK_WALL_BUDGET_S)
+
+    def steps_to_pause(self) -> int:
+        """Steps from now to ``pause_at_s`` (0 when it is off, reached or behind)."""
+        at = self.config.pause_at_s
+        if at < 0.0:
+            return 0
+        return max(0, round((at - self.sim.t_s) / self.config.dt_s))
 
     def buffer_steps(self, max_steps: int) -> int:
         """Steps the received commands cover from now (lockstep)."""

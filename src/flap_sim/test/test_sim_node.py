@@ -275,6 +275,31 @@ def test_command_moves_joint_states(lock):
     assert lock.latest_time() == pytest.approx(0.2)
 
 
+def test_pause_at_stops_the_flight_exactly_there(lock):
+    def set_pause_at(value):
+        future = lock.params.set_parameters([Parameter('pause_at_s', value=value)])
+        assert wait_until(future.done, 20)
+        return future.result().results[0]
+
+    assert lock.reset().success
+    bad = set_pause_at(-5.0)
+    assert not bad.successful and 'pause_at_s' in bad.reason, bad.reason
+    assert set_pause_at(0.237).successful
+    try:
+        lock.states.clear()
+        lock.cmd.publish(gait_trajectory(GAIT, 0.0, 0.5))
+        lock.wait_state_at(0.237)  # off the 10 ms state grid: published because it paused
+        time.sleep(0.3)
+        assert lock.latest_time() == pytest.approx(0.237)
+        step = lock.call(lock.step_client, StepSimulation.Request(steps=3))  # it is paused
+        assert step.success and step.sim_time == pytest.approx(0.240)
+        assert lock.call(lock.pause_client, SetBool.Request(data=False)).success
+        lock.wait_state_at(0.5)  # resumed past the pause time, as far as commanded
+    finally:
+        assert set_pause_at(-1.0).successful
+        lock.call(lock.pause_client, SetBool.Request(data=False))
+
+
 def test_reset_twenty_times(lock):
     assert lock.call(lock.pause_client, SetBool.Request(data=True), tries=3).success
     try:

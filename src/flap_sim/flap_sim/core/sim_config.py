@@ -33,6 +33,7 @@ RANGES: dict[str, tuple[float, float]] = {
     'max_trajectory_points': (1, 1_000_000),
     'stop_time_s': (0.001, 10.0),
     'splice_blend_s': (0.0, 1.0),
+    'pause_at_s': (-1.0, 1e9),
     'max_joint_rate_rad_s': (0.1, 1e4),
     'max_joint_accel_rad_s2': (1.0, 1e7),
     'dihedral_limit_rad': (0.0, math.pi / 2),
@@ -76,6 +77,7 @@ class SimConfig:
     max_trajectory_points: int = 200_000
     stop_time_s: float = 0.2
     splice_blend_s: float = 0.1
+    pause_at_s: float = -1.0
     max_joint_rate_rad_s: float = 200.0
     max_joint_accel_rad_s2: float = 1e5
     dihedral_limit_rad: float = DIHEDRAL_LIMIT_RAD
@@ -151,6 +153,8 @@ DESCRIPTIONS: dict[str, str] = {
     'stop_time_s': 'past the last point: decelerate to rest over this time [s]',
     'splice_blend_s': 'a command that does not continue the current motion joins it over '
                       'this time [s] (0: at its next point)',
+    'pause_at_s': 'a flight reaching this sim time pauses itself there, as /pause true does, '
+                  'and publishes its state [s] (-1: never)',
     'max_joint_rate_rad_s': 'commanded and interpolated |joint rate| bound [rad/s]',
     'max_joint_accel_rad_s2': 'commanded and interpolated |joint acceleration| bound',
     'dihedral_limit_rad': 'joint limit |DI| [rad] (design box: 45 deg)',
