@@ -1,6 +1,7 @@
 """Tests of the front extension (innovization.extend): targets, continuation, run directories."""
 
 import csv
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -114,3 +115,38 @@ def test_a_side_stops_at_its_first_infeasible_target_and_writes_no_nan(tmp_path)
     assert [r['found'] for r in rows if r['experiment'] == 'max_speed'] == ['True', 'True',
                                                                              'False']
     assert load_run_dir(tmp_path / 'ext' / 'max_speed' / f'run{EXTENSION_RUN}').n_points == 2
+
+
+class TwoFamilyEvaluator(SyntheticEvaluator):
+    """Below 10.5 m/s only another family flies level: inner twist amplitude above 0.6 rad,
+    which the front's gaits (0.39 rad) and their perturbations never reach."""
+
+    def __call__(self, genes):
+        out = super().__call__(genes)
+        return [replace(r, violation=1.0, status='not_level', altitude_band_m=2.0)
+                if r.speed_mps < 10.5 and g[3] < 0.6 else r
+                for g, r in zip(np.atleast_2d(genes), out, strict=True)]
+
+
+def test_seed_gaits_of_another_family_carry_the_slow_side_on(tmp_path):
+    settings = ExtendSettings(low_mps=9.0, high_mps=16.0, evaluations=240, population=24)
+    front = _front_csv(tmp_path)
+    alone = extend_front(front, tmp_path / 'alone', TwoFamilyEvaluator(), settings)
+    assert [(r.target_mps, r.found) for r in alone['min_speed']] == [(11.0, True),
+                                                                     (10.0, False)]
+    seed = np.tile((DESIGN_LOWER + DESIGN_UPPER) / 2.0, (1, 1))
+    seed[0, 0] = DESIGN_LOWER[0] + (9.6 - 5.0) / 25.0 * SPAN  # a 9.6 m/s gait, not level here
+    seed[0, 1], seed[0, 2], seed[0, 3] = 0.5, 0.0, 0.7
+    seeds = tmp_path / 'seeds.csv'
+    with seeds.open('w', newline='') as handle:
+        writer = csv.writer(handle)
+        writer.writerow(FRONT_COLUMNS)
+        writer.writerow([*seed[0], 9.6, 400.0])
+    sides = extend_front(front, tmp_path / 'seeded', TwoFamilyEvaluator(), settings,
+                         seeds=[seeds])
+    assert [(r.target_mps, r.found) for r in sides['min_speed']] == [
+        (11.0, True), (10.0, True), (9.0, True)]
+    assert all(r.genes[3] >= 0.6 for r in sides['min_speed'][1:])
+    with pytest.raises(ValueError, match='no seeds points|cannot read the seeds'):
+        extend_front(front, tmp_path / 'bad', TwoFamilyEvaluator(), settings,
+                     seeds=[tmp_path / 'missing.csv'])

@@ -171,6 +171,9 @@ def register_extend(subparsers: Any) -> None:
     p.add_argument('--tolerance-mps', type=float, default=d.tolerance_mps,
                    help='|speed - target| bound')
     p.add_argument('--seed', type=int, default=d.seed, help='seed')
+    p.add_argument('--seeds', type=Path, nargs='*', default=[], metavar='CSV',
+                   help='front.csv files of further gaits to start from (any speed, level or '
+                   'not); e.g. docs/slow_flight_seed.csv for the slow end')
     p.add_argument('--threads', type=int, default=None, help='evaluation threads')
     p.set_defaults(func=_run_extend)
 
@@ -183,7 +186,7 @@ def _run_extend(args: argparse.Namespace) -> int:
                               evaluations=args.evaluations, population=args.population,
                               tolerance_mps=args.tolerance_mps, seed=args.seed)
     sides = extend_front(args.analysis / 'merged_front.csv', args.out,
-                         default_evaluator(threads=args.threads), settings)
+                         default_evaluator(threads=args.threads), settings, seeds=args.seeds)
     for experiment, results in sides.items():
         found = [r for r in results if r.found]
         reach = (f'{min(r.speed_mps for r in found):.2f}-{max(r.speed_mps for r in found):.2f}'

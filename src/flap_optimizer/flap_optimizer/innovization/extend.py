@@ -11,6 +11,12 @@ steps, the baseline's GA (``optimize_target``: minimize power subject to
 target and the previous target's final population, perturbed: a continuation, each search a
 short step from a solved one. A target with no feasible gait ends that side.
 
+``seeds`` (front.csv files of other gaits) join the pool the searches start from. The slow end
+needs them: the front's slowest gaits (about 10 m/s, 30 W, 0.31 s period) do not continue
+below 9.5 m/s, while level flight at 8-9 m/s lies in another family (near-maximal dihedral
+amplitude at the 0.2 s period bound, inner twist offset near +10 deg, hundreds of watts)
+that no continuation from the front reaches. A seed needs not be on the front, nor be level.
+
 The best gait of each target is written into a run directory per side (experiment
 ``max_speed`` above the front, ``min_speed`` below; run index ``EXTENSION_RUN``), so that
 ``flap analyze`` merges them like any run, keeping them only where they are non-dominated.
@@ -180,15 +186,18 @@ def write_table(sides: dict[str, list[BaselineResult]], path: Path) -> Path:
 
 
 def extend_front(front_csv: Path, out_dir: Path, evaluator: Evaluator,
-                 settings: ExtendSettings) -> dict[str, list[BaselineResult]]:
-    """Extend the front of ``front_csv`` on both sides; write run directories and the table."""
-    try:
-        genes, speed, _ = read_front_csv(front_csv)  # an analysis' merged_front.csv
-    except OSError as err:
-        raise ValueError(f'{front_csv}: cannot read the front: {err}') from None
-    if not speed.size:
-        raise ValueError(f'{front_csv}: no front points')
+                 settings: ExtendSettings, seeds: Sequence[Path] = ()
+                 ) -> dict[str, list[BaselineResult]]:
+    """Extend the front of ``front_csv`` on both sides; write run directories and the table.
+
+    The targets follow from the front's ends; the gaits of ``seeds`` (front.csv files) join
+    the front's as starting points.
+    """
+    genes, speed = _read_gaits(front_csv, 'front')  # an analysis' merged_front.csv
     up, down = targets_beyond(float(speed.min()), float(speed.max()), settings)
+    for path in seeds:
+        more_genes, more_speed = _read_gaits(path, 'seeds')
+        genes, speed = np.vstack([genes, more_genes]), np.append(speed, more_speed)
     LOG.info('front %.2f-%.2f m/s; targets above %s, below %s', speed.min(), speed.max(), up,
              down)
     sides: dict[str, list[BaselineResult]] = {}
@@ -202,3 +211,14 @@ def extend_front(front_csv: Path, out_dir: Path, evaluator: Evaluator,
     out_dir.mkdir(parents=True, exist_ok=True)
     write_table(sides, out_dir / 'extension.csv')
     return sides
+
+
+def _read_gaits(path: Path, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """Genes and speeds of a front.csv; ``ValueError`` naming the file if unusable."""
+    try:
+        genes, speed, _ = read_front_csv(path)
+    except OSError as err:
+        raise ValueError(f'{path}: cannot read the {what}: {err}') from None
+    if not speed.size:
+        raise ValueError(f'{path}: no {what} points')
+    return genes, speed
