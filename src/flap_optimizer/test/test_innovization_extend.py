@@ -150,3 +150,21 @@ def test_seed_gaits_of_another_family_carry_the_slow_side_on(tmp_path):
     with pytest.raises(ValueError, match='no seeds points|cannot read the seeds'):
         extend_front(front, tmp_path / 'bad', TwoFamilyEvaluator(), settings,
                      seeds=[tmp_path / 'missing.csv'])
+
+
+def test_a_walk_searches_its_targets_in_order_as_one_experiment(tmp_path):
+    settings = ExtendSettings(low_mps=9.0, high_mps=20.0, evaluations=96, population=24)
+    front = _front_csv(tmp_path)
+    sides = extend_front(front, tmp_path / 'walk', SyntheticEvaluator(), settings,
+                         walk=('min_speed', [11.5, 13.0, 14.5]))
+    assert list(sides) == ['min_speed']
+    assert [(r.target_mps, r.found) for r in sides['min_speed']] == [
+        (11.5, True), (13.0, True), (14.5, True)]
+    assert not (tmp_path / 'walk' / 'max_speed').exists()
+    assert load_run_dir(tmp_path / 'walk' / 'min_speed' / f'run{EXTENSION_RUN}').n_points == 3
+    with pytest.raises(ValueError, match="experiment='fastest' not one of"):
+        extend_front(front, tmp_path / 'bad', SyntheticEvaluator(), settings,
+                     walk=('fastest', [11.0]))
+    with pytest.raises(ValueError, match=r'allowed range \[3, 40\] m/s'):
+        extend_front(front, tmp_path / 'bad', SyntheticEvaluator(), settings,
+                     walk=('min_speed', [11.0, float('nan')]))

@@ -174,6 +174,10 @@ def register_extend(subparsers: Any) -> None:
     p.add_argument('--seeds', type=Path, nargs='*', default=[], metavar='CSV',
                    help='front.csv files of further gaits to start from (any speed, level or '
                    'not); e.g. docs/slow_flight_seed.csv for the slow end')
+    p.add_argument('--walk', metavar='EXPERIMENT:T1,T2,...', default=None,
+                   help='instead of both ends: search these targets in this order and write '
+                   'them as EXPERIMENT (max_speed or min_speed), e.g. min_speed:8.5,9,9.5 to '
+                   'walk back up from a seeded slow end across a gap in the front')
     p.add_argument('--threads', type=int, default=None, help='evaluation threads')
     p.set_defaults(func=_run_extend)
 
@@ -185,8 +189,17 @@ def _run_extend(args: argparse.Namespace) -> int:
     settings = ExtendSettings(low_mps=args.low, high_mps=args.high, step_mps=args.step,
                               evaluations=args.evaluations, population=args.population,
                               tolerance_mps=args.tolerance_mps, seed=args.seed)
+    walk = None
+    if args.walk is not None:
+        experiment, _, targets = args.walk.partition(':')
+        try:
+            walk = (experiment, [float(t) for t in targets.split(',') if t.strip()])
+        except ValueError:
+            raise ValueError(f'--walk {args.walk!r}: expected EXPERIMENT:T1,T2,... with '
+                             'numeric targets') from None
     sides = extend_front(args.analysis / 'merged_front.csv', args.out,
-                         default_evaluator(threads=args.threads), settings, seeds=args.seeds)
+                         default_evaluator(threads=args.threads), settings, seeds=args.seeds,
+                         walk=walk)
     for experiment, results in sides.items():
         found = [r for r in results if r.found]
         reach = (f'{min(r.speed_mps for r in found):.2f}-{max(r.speed_mps for r in found):.2f}'

@@ -186,20 +186,34 @@ def write_table(sides: dict[str, list[BaselineResult]], path: Path) -> Path:
 
 
 def extend_front(front_csv: Path, out_dir: Path, evaluator: Evaluator,
-                 settings: ExtendSettings, seeds: Sequence[Path] = ()
+                 settings: ExtendSettings, seeds: Sequence[Path] = (),
+                 walk: tuple[str, Sequence[float]] | None = None
                  ) -> dict[str, list[BaselineResult]]:
     """Extend the front of ``front_csv`` on both sides; write run directories and the table.
 
     The targets follow from the front's ends; the gaits of ``seeds`` (front.csv files) join
-    the front's as starting points.
+    the front's as starting points. ``walk`` = (experiment, targets) replaces both sides by
+    one walk over the given targets in the given order, e.g. back up from a seeded slow end
+    through a gap in the front (a target's search starts from the gaits found before it).
     """
     genes, speed = _read_gaits(front_csv, 'front')  # an analysis' merged_front.csv
     up, down = targets_beyond(float(speed.min()), float(speed.max()), settings)
+    if walk is not None:
+        experiment, targets = walk
+        if experiment not in ('max_speed', 'min_speed'):
+            raise ValueError(f'experiment={experiment!r} not one of max_speed, min_speed')
+        bad = [t for t in targets if not (math.isfinite(t) and 3.0 <= t <= 40.0)]
+        if not targets or bad:
+            raise ValueError(f'targets {list(targets)}: need at least one, each within the '
+                             'allowed range [3, 40] m/s')
+        up, down = (list(targets), []) if experiment == 'max_speed' else ([], list(targets))
+    LOG.info('front %.2f-%.2f m/s; targets above %s, below %s', speed.min(), speed.max(), up,
+             down)
     for path in seeds:
         more_genes, more_speed = _read_gaits(path, 'seeds')
         genes, speed = np.vstack([genes, more_genes]), np.append(speed, more_speed)
-    LOG.info('front %.2f-%.2f m/s; targets above %s, below %s', speed.min(), speed.max(), up,
-             down)
+        LOG.info('%s: %d seed gait(s) at %.2f-%.2f m/s', path, more_speed.size,
+                 more_speed.min(), more_speed.max())
     sides: dict[str, list[BaselineResult]] = {}
     for experiment, targets, seed in (('max_speed', up, settings.seed),
                                       ('min_speed', down, settings.seed + 1000)):
