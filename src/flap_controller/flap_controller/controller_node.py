@@ -237,7 +237,7 @@ class ControllerNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of the ``controller`` executable."""
-    return run_node(ControllerNode, args)  # run_node also absorbs the SIGTERM context race
+    return run_node(ControllerNode, args)
 
 
 if __name__ == '__main__':

@@ -115,7 +115,7 @@ class RecorderNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of the ``recorder`` executable."""
-    return run_node(RecorderNode, args)  # run_node also absorbs the SIGTERM context race
+    return run_node(RecorderNode, args)
 
 
 if __name__ == '__main__':

@@ -17,6 +17,8 @@ only the first request of a client needs to be idempotent and repeatable.
 
 from __future__ import annotations
 
+import signal
+import threading
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -25,6 +27,7 @@ from typing import Any
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 
@@ -117,45 +120,46 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None,
     logging the message, which names the parameter and its allowed range. ``executor_factory``
     builds the executor (long work goes to a worker thread through ``in_worker``).
 
-    Each cleanup step runs even when the one before it fails: a signal shuts the context down
-    under the executor, after which its shutdown may raise, and a node's ``destroy_node`` (the
-    recorder closes its bag there) must still run.
+    Signals are handled here, not by rclpy: its handler shuts the context down under the
+    executor and then raises KeyboardInterrupt wherever the main thread happens to be, e.g.
+    inside the recorder's bag writer or inside an rclpy call, and a bag interrupted there was
+    left unclosed (CI: a flight bag with no messages). Here SIGINT/SIGTERM only set a flag and
+    wake the executor; the spin loop ends between callbacks, then the executor is shut down,
+    the node destroyed (the recorder closes its bag) and the context shut down, in that order.
+    A second signal during the cleanup is ignored.
     """
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    wake: list[Any] = []
+
+    def on_signal(signum: int, frame: object) -> None:
+        stop.set()
+        for guard in wake:
+            guard.trigger()
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     node: Node | None = None
     executor: Executor | None = None
     code = 0
     try:
-        node = factory()
+        node = factory()  # a signal meanwhile is kept and honoured once it is built
         executor = executor_factory()
         executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
+        wake.append(node.create_guard_condition(lambda: None))
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.5)
+    except ExternalShutdownException:
         pass
     except ValueError as err:
         rclpy.logging.get_logger('flap').fatal(str(err))
         code = 2
-    except RuntimeError as err:  # rclpy's RCLError: a signal can invalidate the context mid-spin
-        if rclpy.ok() and 'context is not valid' not in str(err):
-            raise
     finally:
-        steps = (executor.shutdown if executor is not None else None,
-                 node.destroy_node if node is not None else None, rclpy.try_shutdown)
-        errors = [err for step in steps if step is not None
-                  and (err := _cleanup_step(step)) is not None]
-        if errors:
-            raise errors[0]  # a real failure, after every step has had its turn
+        wake.clear()
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return code
-
-
-def _cleanup_step(step: Callable[[], object]) -> BaseException | None:
-    """Run one shutdown step; return what it raised, unless that was the expected shutdown race
-    (a context already gone, or a second signal), which is absorbed."""
-    try:
-        step()
-    except KeyboardInterrupt:
-        return None
-    except RuntimeError as err:
-        if rclpy.ok() and 'context is not valid' not in str(err):
-            return err
-    return None
