@@ -180,9 +180,11 @@ class ControllerNode(Node):
             return
         clamped, was_clamped = self.model.clamp_speed(v)
         if was_clamped:
-            lo, hi = self.model.speed_domain_mps
+            pieces = getattr(self.model, 'pieces', (self.model,))
+            domain = ' and '.join(f'[{p.speed_domain_mps[0]:g}, {p.speed_domain_mps[1]:g}]'
+                                  for p in pieces)
             self._warn('clamped', f'desired_speed {v:g} m/s outside the model domain '
-                       f'[{lo:g}, {hi:g}] m/s: clamped to {clamped:g} m/s')
+                       f'{domain} m/s: clamped to {clamped:g} m/s')
         if self._desired != clamped:
             self.pi.reset()
             self.averager.clear()

@@ -102,3 +102,37 @@ def test_calibrate_command_with_the_real_engine(tmp_path):
     assert argument == (11.0, 11.5, 12.0, 12.5, 13.0) and all(valid)
     assert 13.0 < speed[0] < speed[-1] < 15.0 and list(speed) == sorted(speed)
     assert (tmp_path / 'cal' / 'calibration.png').stat().st_size > 0
+
+
+def test_cli_calibrates_several_models_into_one_piecewise_model(tmp_path):
+    import math
+
+    from flap_sim.core.gait_model import PiecewiseGaitModel, save_gait_model
+
+    gait = [math.radians(30.0), 0.25, math.radians(2.0), math.radians(10.0), 0.25,
+            math.radians(1.0), math.radians(15.0), 0.3]
+    for name, domain, period in (('slow', (11.0, 12.0), 0.25), ('fast', (12.5, 13.0), 0.22)):
+        params = {n: ParameterModel(0, (gait[i],), 'rad') for i, n in enumerate(GENE_NAMES)}
+        params['period_s'] = ParameterModel(0, (period,), 's')
+        save_gait_model(GaitModel(domain, params), tmp_path / name / 'model.yaml')
+    parser = argparse.ArgumentParser()
+    register_calibrate(parser.add_subparsers())
+    args = parser.parse_args(['calibrate', str(tmp_path / 'fast' / 'model.yaml'),
+                              str(tmp_path / 'slow' / 'model.yaml'), '--out',
+                              str(tmp_path / 'cal'), '--points', '3', '--duration-s', '2',
+                              '--window-s', '1'])
+    assert args.func(args) == 0
+    for i in (0, 1):
+        assert load_gait_model(tmp_path / 'cal' / f'piece{i}' / 'model.yaml').calibration
+        assert (tmp_path / 'cal' / f'piece{i}' / 'calibration.png').stat().st_size > 0
+    model = load_gait_model(tmp_path / 'cal' / 'model.yaml')
+    assert isinstance(model, PiecewiseGaitModel) and len(model.pieces) == 2
+    assert all(p.calibration is not None for p in model.pieces)
+    lo, hi = model.speed_domain_mps
+    assert model.piece(lo).speed_domain_mps[0] == lo and model.piece(hi).speed_domain_mps[1] == hi
+    # the two pieces fly different periods: each speed gets its own piece's gait
+    assert {round(float(model.kinematics(v)[1]), 3) for v in (lo, hi)} == {0.25, 0.22}
+    args = parser.parse_args(['calibrate', str(tmp_path / 'cal' / 'model.yaml'), '--out',
+                              str(tmp_path / 'again')])
+    with pytest.raises(ValueError, match='already piecewise'):
+        args.func(args)

@@ -10,6 +10,7 @@ from flap_sim.core.gait_model import (
     MODEL_FORMAT,
     GaitModel,
     ParameterModel,
+    PiecewiseGaitModel,
     load_gait_model,
     model_to_dict,
     save_gait_model,
@@ -245,4 +246,46 @@ def test_malformed_calibration_in_yaml_is_named(tmp_path):
     data['calibration'] = {'argument_mps': [1.0, 2.0], 'speed_mps': [6.0, 28.0],
                            'valid': [1, 0]}
     with pytest.raises(ValueError, match='calibration.valid must be a list of booleans'):
+        load_gait_model(_write(tmp_path, data))
+
+
+def _constant(domain, genes) -> GaitModel:
+    return GaitModel(speed_domain_mps=domain, parameters={
+        n: ParameterModel(degree=0, coefficients=(float(g),), unit='rad')
+        for n, g in zip(GENE_NAMES, genes, strict=True)})
+
+
+def test_piecewise_model_flies_each_speed_with_its_piece_and_round_trips(tmp_path):
+    slow_genes = 0.25 * DESIGN_LOWER + 0.75 * DESIGN_UPPER
+    fast_genes = 0.75 * DESIGN_LOWER + 0.25 * DESIGN_UPPER
+    fast, slow = _constant((10.9, 23.5), fast_genes), _constant((7.7, 9.8), slow_genes)
+    model = PiecewiseGaitModel((fast, slow), {'sources': ['a', 'b']})
+    assert model.pieces == (slow, fast)  # sorted by domain
+    assert model.speed_domain_mps == (7.7, 23.5)
+    for v, genes in ((8.0, slow_genes), (9.8, slow_genes), (10.2, slow_genes),
+                     (10.5, fast_genes), (15.0, fast_genes), (30.0, fast_genes),
+                     (2.0, slow_genes)):
+        np.testing.assert_array_equal(model.kinematics(v), genes, err_msg=str(v))
+    assert model.clamp_speed(10.2) == (9.8, True)  # between pieces: the nearer edge
+    assert model.clamp_speed(10.5) == (10.9, True)
+    assert model.clamp_speed(12.0) == (12.0, False)
+    with pytest.raises(ValueError, match='NaN'):
+        model.kinematics(math.nan)
+    path = tmp_path / 'model.yaml'
+    save_gait_model(model, path)
+    again = load_gait_model(path)
+    assert isinstance(again, PiecewiseGaitModel) and again == model
+    assert yaml.safe_load(path.read_text())['speed_domain_mps'] == [7.7, 23.5]
+
+
+def test_piecewise_model_rejects_what_it_cannot_fly(tmp_path):
+    one = _constant((8.0, 9.0), 0.5 * (DESIGN_LOWER + DESIGN_UPPER))
+    with pytest.raises(ValueError, match='at least 2 gait models, got 1'):
+        PiecewiseGaitModel((one,))
+    data = model_to_dict(PiecewiseGaitModel((one, one)))
+    data['pieces'][1]['parameters'].pop('period_s')
+    with pytest.raises(ValueError, match=r'pieces\[1\]: parameters missing gene\(s\): period_s'):
+        load_gait_model(_write(tmp_path, data))
+    data['pieces'][1] = model_to_dict(PiecewiseGaitModel((one, one)))
+    with pytest.raises(ValueError, match='must not itself have pieces'):
         load_gait_model(_write(tmp_path, data))

@@ -209,14 +209,16 @@ def _run_extend(args: argparse.Namespace) -> int:
 
 
 def register_calibrate(subparsers: Any) -> None:
-    """Add ``flap calibrate MODEL --out DIR [--points N]``."""
+    """Add ``flap calibrate MODEL [MODEL ...] --out DIR [--points N]``."""
     p = subparsers.add_parser(
         'calibrate', help="measure which speed a gait model's gaits fly; write the inverse",
         description="Fly the model's gaits at --points speed arguments over its domain with "
         'the batch engine (the evaluation protocol) and write DIR/model.yaml holding the '
         'measurements, which flies for a desired speed the fitted kinematics measured to fly '
-        'it, plus calibration.csv/.png.')
-    p.add_argument('model', type=Path, help='model.yaml from flap analyze')
+        'it, plus calibration.csv/.png. Given several models (e.g. one per gait family, each '
+        'from its own flap analyze), each is calibrated into DIR/pieceN/ and DIR/model.yaml '
+        'is the piecewise model that flies each speed with the piece whose domain holds it.')
+    p.add_argument('model', type=Path, nargs='+', help='model.yaml from flap analyze')
     p.add_argument('--out', required=True, type=Path, help='output directory')
     p.add_argument('--points', type=int, default=81, help='arguments evaluated')
     p.add_argument('--threads', type=int, default=None, help='evaluation threads')
@@ -229,19 +231,36 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     from flap_optimizer.innovization.baseline import default_evaluator
     from flap_optimizer.innovization.calibrate import calibrate_model, write_calibration_csv
     from flap_optimizer.innovization.figures import plot_calibration
-    from flap_sim.core.gait_model import load_gait_model, save_gait_model
+    from flap_sim.core.gait_model import (
+        GaitModel,
+        PiecewiseGaitModel,
+        load_gait_model,
+        save_gait_model,
+    )
 
-    model = load_gait_model(args.model)
     protocol = _protocol(args)
-    calibrated, rows = calibrate_model(model, default_evaluator(protocol, args.threads),
-                                       protocol, points=args.points)
-    args.out.mkdir(parents=True, exist_ok=True)
-    save_gait_model(calibrated, args.out / 'model.yaml')
-    write_calibration_csv(rows, args.out / 'calibration.csv')
-    plot_calibration(rows, calibrated, args.out / 'calibration.png')
-    lo, hi = calibrated.speed_domain_mps
-    kept = sum(1 for r in rows if r['valid'])
-    print(f'calibrated {args.model}: {kept}/{len(rows)} gaits fly, domain {lo:.2f}-{hi:.2f} '
-          f'm/s (fitted on {model.speed_domain_mps[0]:.2f}-{model.speed_domain_mps[1]:.2f}); '
-          f'wrote {args.out}/model.yaml')
+    pieces = []
+    for i, path in enumerate(args.model):
+        model = load_gait_model(path)
+        if not isinstance(model, GaitModel):
+            raise ValueError(f'{path}: already piecewise; calibrate its source models instead')
+        out = args.out if len(args.model) == 1 else args.out / f'piece{i}'
+        calibrated, rows = calibrate_model(model, default_evaluator(protocol, args.threads),
+                                           protocol, points=args.points)
+        out.mkdir(parents=True, exist_ok=True)
+        save_gait_model(calibrated, out / 'model.yaml')
+        write_calibration_csv(rows, out / 'calibration.csv')
+        plot_calibration(rows, calibrated, out / 'calibration.png')
+        lo, hi = calibrated.speed_domain_mps
+        kept = sum(1 for r in rows if r['valid'])
+        print(f'calibrated {path}: {kept}/{len(rows)} gaits fly, domain {lo:.2f}-{hi:.2f} '
+              f'm/s (fitted on {model.speed_domain_mps[0]:.2f}-'
+              f'{model.speed_domain_mps[1]:.2f}); wrote {out}/model.yaml')
+        pieces.append(calibrated)
+    if len(pieces) > 1:
+        combined = PiecewiseGaitModel(tuple(pieces), {'sources': [str(p) for p in args.model]})
+        save_gait_model(combined, args.out / 'model.yaml')
+        print(f'piecewise model of {len(pieces)} pieces: ' + ', '.join(
+            f'{p.speed_domain_mps[0]:.2f}-{p.speed_domain_mps[1]:.2f}' for p in combined.pieces)
+            + f' m/s; wrote {args.out}/model.yaml')
     return 0

@@ -25,6 +25,15 @@ interpolation between two *adjacent* valid measurements that bracket ``v`` (neve
 or a skipped point), the bracket whose argument is nearest ``v`` itself when several do (the
 fitted trend's own choice), else the valid measurement of nearest speed. A feed-forward inverse
 of the regression's bias; the arguments stay inside the fitted domain.
+
+A *piecewise* model (``flap combine``) holds ``pieces: [model, model, ...]`` instead of
+``parameters``, each a complete model as above, and a top-level ``speed_domain_mps`` spanning
+them all. A speed is flown by the piece whose domain holds it (the one it lies deepest inside
+where domains overlap), else by the piece whose domain is nearest, at that domain's edge. It
+exists because one polynomial per gene cannot follow a front whose gaits jump between families:
+level flight below 10 m/s needs twice the dihedral amplitude and the shortest period, and a
+single fit across both families gave gaits that fly neither (diving at 29 m/s, or 16 m altitude
+bands, where each family's own fit flies level).
 """
 
 from __future__ import annotations
@@ -203,8 +212,61 @@ class GaitModel:
         return np.clip(genes, DESIGN_LOWER, DESIGN_UPPER)
 
 
-def model_to_dict(model: GaitModel) -> dict[str, Any]:
+@dataclass(frozen=True)
+class PiecewiseGaitModel:
+    """Several gait models, each flown on its own speed domain (see the module doc)."""
+
+    pieces: tuple[GaitModel, ...]
+    metadata: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        """At least two pieces, each a plain (possibly calibrated) GaitModel; sorted by domain."""
+        pieces = tuple(self.pieces)
+        if len(pieces) < 2 or not all(isinstance(p, GaitModel) for p in pieces):
+            raise ValueError(f'pieces must be at least 2 gait models, got {len(pieces)}')
+        object.__setattr__(self, 'pieces', tuple(sorted(pieces,
+                                                        key=lambda p: p.speed_domain_mps)))
+        object.__setattr__(self, 'metadata', dict(self.metadata))
+
+    @property
+    def speed_domain_mps(self) -> tuple[float, float]:
+        """From the lowest piece's lower end to the highest piece's upper end."""
+        return (min(p.speed_domain_mps[0] for p in self.pieces),
+                max(p.speed_domain_mps[1] for p in self.pieces))
+
+    def piece(self, speed_mps: float) -> GaitModel:
+        """The piece that flies ``speed_mps`` (``ValueError`` if NaN)."""
+        v = float(speed_mps)
+        if math.isnan(v):
+            raise ValueError('speed_mps must not be NaN')
+
+        def rank(p: GaitModel) -> tuple[float, float]:
+            lo, hi = p.speed_domain_mps
+            return max(lo - v, 0.0, v - hi), -min(v - lo, hi - v)
+        return min(self.pieces, key=rank)
+
+    def clamp_speed(self, speed_mps: float) -> tuple[float, bool]:
+        """Clamp into the flying piece's domain (a speed between pieces goes to the nearer)."""
+        return self.piece(speed_mps).clamp_speed(speed_mps)
+
+    def kinematics(self, speed_mps: float) -> np.ndarray:
+        """The flying piece's 8 genes for ``speed_mps`` (see ``GaitModel.kinematics``)."""
+        return self.piece(speed_mps).kinematics(speed_mps)
+
+
+#: What ``load_gait_model`` returns.
+AnyGaitModel = GaitModel | PiecewiseGaitModel
+
+
+def model_to_dict(model: AnyGaitModel) -> dict[str, Any]:
     """Return the YAML-ready dictionary of ``model``."""
+    if isinstance(model, PiecewiseGaitModel):
+        pieces: dict[str, Any] = {
+            'format': MODEL_FORMAT,
+            'speed_domain_mps': [float(v) for v in model.speed_domain_mps],
+            'pieces': [model_to_dict(p) for p in model.pieces]}
+        pieces.update((k, v) for k, v in model.metadata.items() if k not in pieces)
+        return pieces
     data: dict[str, Any] = {
         'format': MODEL_FORMAT,
         'speed_domain_mps': [float(v) for v in model.speed_domain_mps],
@@ -228,13 +290,27 @@ def model_to_dict(model: GaitModel) -> dict[str, Any]:
     return data
 
 
-def model_from_dict(data: Any) -> GaitModel:
-    """Build a ``GaitModel`` from a parsed YAML mapping; ``ValueError`` names what is wrong."""
+def model_from_dict(data: Any) -> AnyGaitModel:
+    """Build a gait model from a parsed YAML mapping; ``ValueError`` names what is wrong."""
     if not isinstance(data, Mapping):
         raise ValueError('gait model must be a YAML mapping')
     tag = data.get('format')
     if tag != MODEL_FORMAT:
         raise ValueError(f'format must be {MODEL_FORMAT!r}, got {tag!r}')
+    if 'pieces' in data:
+        if not isinstance(data['pieces'], (list, tuple)):
+            raise ValueError('pieces must be a list of gait models')
+        pieces = []
+        for i, entry in enumerate(data['pieces']):
+            try:
+                piece = model_from_dict(entry)
+            except ValueError as err:
+                raise ValueError(f'pieces[{i}]: {err}') from None
+            if not isinstance(piece, GaitModel):
+                raise ValueError(f'pieces[{i}]: a piece must not itself have pieces')
+            pieces.append(piece)
+        return PiecewiseGaitModel(tuple(pieces), {
+            k: v for k, v in data.items() if k not in ('format', 'speed_domain_mps', 'pieces')})
     domain = data.get('speed_domain_mps')
     if not isinstance(domain, (list, tuple)) or len(domain) != 2:
         raise ValueError(f'speed_domain_mps must be a list [lo, hi], got {domain!r}')
@@ -288,7 +364,7 @@ def model_from_dict(data: Any) -> GaitModel:
                      metadata=metadata, calibration=calibration)  # type: ignore[arg-type]
 
 
-def load_gait_model(path: str | Path) -> GaitModel:
+def load_gait_model(path: str | Path) -> AnyGaitModel:
     """Read a model.yaml; ``ValueError`` names the file and what is wrong with it."""
     path = Path(path)
     try:
@@ -303,7 +379,7 @@ def load_gait_model(path: str | Path) -> GaitModel:
         raise ValueError(f'{path}: {err}') from None
 
 
-def save_gait_model(model: GaitModel, path: str | Path) -> None:
+def save_gait_model(model: AnyGaitModel, path: str | Path) -> None:
     """Write ``model`` to ``path`` as YAML (coefficients at full double precision)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
