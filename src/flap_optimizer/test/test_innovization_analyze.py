@@ -207,3 +207,23 @@ def test_bag_input(tmp_path):
     assert all(r.evaluations == 300 for r in result.front.runs)
     assert result.front.runs[0].n_points == 32  # 40 minus every fifth infeasible
     assert result.summary['min_power_w'] == pytest.approx(_power(10.7) + 2, abs=0.1)
+
+
+def test_speed_range_fits_one_stretch_of_the_front(experiment_dir, tmp_path):
+    parser = argparse.ArgumentParser()
+    register_analyze(parser.add_subparsers())
+    args = parser.parse_args(['analyze', str(experiment_dir), '--out', str(tmp_path / 'piece'),
+                              '--speed-range', '12', '20'])
+    assert args.func(args) == 0
+    model = load_gait_model(tmp_path / 'piece' / 'model.yaml')
+    lo, hi = model.speed_domain_mps
+    assert 12.0 <= lo < 12.5 and 19.5 < hi <= 20.0
+    with open(tmp_path / 'piece' / 'merged_front.csv') as fh:
+        speeds = [float(r['speed_mps']) for r in csv.DictReader(fh)]
+    assert speeds and all(12.0 <= v <= 20.0 for v in speeds)
+    for bad, text in ((['40', '50'], 'no front point flies within'),
+                      (['20', '12'], 'must be finite with 0 <= lo < hi')):
+        args = parser.parse_args(['analyze', str(experiment_dir), '--out', str(tmp_path / 'x'),
+                                  '--speed-range', *bad])
+        with pytest.raises(ValueError, match=text):
+            args.func(args)

@@ -8,8 +8,9 @@ Outputs in ``out_dir``: summary.json, merged_front.csv (the merged Pareto set), 
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -78,8 +79,26 @@ def analyze_runs(runs: Sequence[RunFront], out_dir: str | Path,
 
 
 def analyze(paths: Sequence[str | Path], out_dir: str | Path,
-            settings: FitSettings | None = None) -> AnalysisResult:
-    """Discover runs under ``paths`` (run dirs, parents, bags) and analyse them."""
+            settings: FitSettings | None = None,
+            speed_range: tuple[float, float] | None = None) -> AnalysisResult:
+    """Discover runs under ``paths`` (run dirs, parents, bags) and analyse them.
+
+    ``speed_range`` = (lo, hi) keeps only the runs' points flying within it: one piece of a
+    piecewise model (one family of gaits) is fitted on its own stretch of the front.
+    """
     runs = discover(paths)
     LOG.info('found %d run(s): %s', len(runs), ', '.join(r.label for r in runs))
+    if speed_range is not None:
+        lo, hi = speed_range
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo < hi):
+            raise ValueError(f'speed range [{lo}, {hi}] must be finite with 0 <= lo < hi')
+        kept = []
+        for r in runs:
+            inside = (r.speed_mps >= lo) & (r.speed_mps <= hi)
+            if inside.any():
+                kept.append(replace(r, genes=r.genes[inside], speed_mps=r.speed_mps[inside],
+                                    power_w=r.power_w[inside]))
+        if not kept:
+            raise ValueError(f'no front point flies within [{lo:g}, {hi:g}] m/s')
+        runs = kept
     return analyze_runs(runs, out_dir, settings)

@@ -37,6 +37,9 @@ def register_analyze(subparsers: Any) -> None:
     p.add_argument('--max-degree', type=int, default=None, help='highest degree tried')
     p.add_argument('--folds', type=int, default=None, help='cross-validation folds')
     p.add_argument('--seed', type=int, default=0, help='seed of the CV fold assignment')
+    p.add_argument('--speed-range', type=float, nargs=2, metavar=('LO', 'HI'), default=None,
+                   help='fit only the front points flying LO-HI m/s (one piece of a piecewise '
+                   'model: see flap calibrate with several models)')
     p.set_defaults(func=_run_analyze)
 
 
@@ -47,7 +50,8 @@ def _run_analyze(args: argparse.Namespace) -> int:
     overrides = {k: v for k, v in (('max_degree', args.max_degree), ('folds', args.folds))
                  if v is not None}
     settings = FitSettings(method=args.selection, seed=args.seed, **overrides)
-    result = analyze(args.paths, args.out, settings)
+    result = analyze(args.paths, args.out, settings,
+                     speed_range=tuple(args.speed_range) if args.speed_range else None)
     s = result.summary
     print(f"{s['n_points']} Pareto points, {s['speed_min_mps']:.2f}-{s['speed_max_mps']:.2f} "
           f"m/s, minimum {s['min_power_w']:.2f} W at {s['min_power_speed_mps']:.2f} m/s "
