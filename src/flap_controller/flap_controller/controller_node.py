@@ -32,10 +32,11 @@ from trajectory_msgs.msg import JointTrajectory
 from flap_controller.convert import chunk_to_trajectory, genes_to_msg, time_to_seconds
 from flap_controller.core.closed_loop import SpeedPI, WingbeatAverager
 from flap_controller.core.config import ControllerConfig, from_mapping
+from flap_controller.core.ramp import ramp_next
 from flap_controller.core.streaming import StreamPolicy, plan_chunk
 from flap_controller.core.switching import KinematicsSwitcher, SwitchState
 from flap_msgs.msg import FlightState, WingKinematics
-from flap_sim.core.gait_model import load_gait_model
+from flap_sim.core.gait_model import PiecewiseGaitModel, load_gait_model
 from flap_sim.ros_util import run_node
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
@@ -59,6 +60,7 @@ class ControllerNode(Node):
         lo, hi = self.model.speed_domain_mps
         v0, _ = self.model.clamp_speed(cfg.initial_speed_mps)
         self._desired: float | None = None
+        self._ramp_goal: float | None = None  # a ramp's goal while its steps are under way
         self._model_speed = v0
         self._t_sim: float | None = None
         self.switcher = KinematicsSwitcher(self.model.kinematics(v0), cfg.zero_threshold_rad,
@@ -137,7 +139,9 @@ class ControllerNode(Node):
     def _on_timer(self) -> None:
         t = self.sim_time()
         self._advance(t)
-        if self.config.closed_loop:
+        if self._ramp_goal is not None:
+            self._ramp_step(t)
+        elif self.config.closed_loop:
             self._closed_loop_step(t)
         # re-send every period while simulation time moves (a paused or waiting simulator
         # gets a keep-alive each second instead of a flood of identical chunks)
@@ -189,7 +193,7 @@ class ControllerNode(Node):
             self.pi.reset()
             self.averager.clear()
         self._desired = clamped
-        self._command(clamped)
+        self._ramp_toward(clamped)
 
     def _command(self, speed_mps: float) -> None:
         # never change what was already sent: a lockstep/fast simulator may be anywhere up to
@@ -214,6 +218,27 @@ class ControllerNode(Node):
 
     def _on_odom(self, msg: Odometry) -> None:
         self.averager.add(time_to_seconds(msg.header.stamp), float(msg.twist.twist.linear.x))
+
+    def _ramp_toward(self, goal_mps: float) -> None:
+        """Command the first step toward ``goal_mps``: all of it, unless ramping or leaving
+        a piece of a piecewise model (then that piece's edge first, see ``core/ramp.py``)."""
+        step = ramp_next(self._model_speed, goal_mps, self.config.ramp_step_mps)
+        if isinstance(self.model, PiecewiseGaitModel):
+            edge = self.model.edge_toward(self._model_speed, step)
+            if edge is not None and abs(edge - self._model_speed) > 1e-6:
+                step = edge
+        self._ramp_goal = None if step == goal_mps else goal_mps
+        self._command(step)
+
+    def _ramp_step(self, t: float) -> None:
+        """The next step toward the ramp's goal, once the last one has flown its dwell (the
+        closed loop waits until the goal is reached)."""
+        if self.switcher.state_at(t) is not SwitchState.FLYING:
+            return
+        if t - self.switcher.segments[-1].t_start_s < self.config.ramp_dwell_s:
+            return
+        assert self._ramp_goal is not None
+        self._ramp_toward(self._ramp_goal)
 
     def _closed_loop_step(self, t: float) -> None:
         if self._desired is None or self.switcher.state_at(t) is not SwitchState.FLYING:

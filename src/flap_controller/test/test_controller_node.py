@@ -324,3 +324,21 @@ def test_chunk_at_time_zero_keeps_its_meaning_on_a_running_sim():
     assert np.allclose(times, rel, atol=1e-8)  # the knots stay at t = 0, 5, 10 ms
     later = chunk_to_trajectory(TrajectoryChunk(2.5, rel, *(np.zeros((3, 3)),) * 3), names)
     assert (later.header.stamp.sec, later.header.stamp.nanosec) == (2, 500_000_000)
+
+
+def test_ramp_reaches_a_far_speed_in_steps(controller):
+    proc, model = controller('ramp_step_mps:=1.0', 'ramp_dwell_s:=0.5',
+                             'initial_speed_mps:=11.0')
+    sim = FakeSim('lockstep')
+    try:
+        assert sim.wait_for(lambda: sim.latest is not None and sim.model_speed, 20.0)
+        assert sim.wait_for(lambda: sim.speed_pub.get_subscription_count() >= 1, 10.0)
+        sim.speed_pub.publish(sim.Float64(data=14.0))
+        assert sim.run_until(8.0, 60.0), f'starved at {sim.t}'
+        sim.wait_for(lambda: False, 0.3)
+        steps = [v for i, v in enumerate(sim.model_speed) if i == 0 or v != sim.model_speed[i - 1]]
+        assert steps == [11.0, 12.0, 13.0, 14.0], sim.model_speed
+        assert len({round(float(m.period), 6) for m in sim.active}) == 4  # four gaits flown
+        assert_executed_continuous(sim)
+    finally:
+        sim.close()

@@ -203,3 +203,21 @@ def test_split_bag_survives_sigkill(tmp_path):
     values = [m.data for _, _, _, m in read_messages(bag)]
     assert len(values) > 100
     assert values == [float(i) for i in range(len(values))]  # a prefix, in order, no gap
+
+
+def test_ramp_steps_toward_the_goal_and_lands_on_it():
+    from flap_controller.core.ramp import ramp_next
+
+    v, path = 15.0, []
+    while v != 8.0:
+        v = ramp_next(v, 8.0, 1.0)
+        path.append(v)
+    assert path == [14.0, 13.0, 12.0, 11.0, 10.0, 9.0, 8.0]
+    assert ramp_next(11.0, 11.4, 1.0) == 11.4 and ramp_next(11.0, 13.0, 0.0) == 13.0
+    assert ramp_next(9.6, 12.0, 1.0) == pytest.approx(10.6)
+    for args, text in (((11.0, math.nan, 1.0), 'goal_mps=nan must be finite'),
+                       ((11.0, 12.0, -1.0), 'step_mps=-1.0 must be >= 0')):
+        with pytest.raises(ValueError, match=text):
+            ramp_next(*args)
+    with pytest.raises(ValueError, match=r'ramp_step_mps=-1.0 outside'):
+        ControllerConfig(ramp_step_mps=-1.0)

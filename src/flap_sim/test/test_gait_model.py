@@ -269,6 +269,8 @@ def test_piecewise_model_flies_each_speed_with_its_piece_and_round_trips(tmp_pat
     assert model.clamp_speed(10.2) == (9.8, True)  # between pieces: the nearer edge
     assert model.clamp_speed(10.5) == (10.9, True)
     assert model.clamp_speed(12.0) == (12.0, False)
+    assert model.edge_toward(15.0, 8.0) == 10.9 and model.edge_toward(8.0, 20.0) == 9.8
+    assert model.edge_toward(15.0, 11.0) is None and model.edge_toward(10.9, 9.0) == 10.9
     with pytest.raises(ValueError, match='NaN'):
         model.kinematics(math.nan)
     path = tmp_path / 'model.yaml'

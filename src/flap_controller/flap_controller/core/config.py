@@ -66,6 +66,11 @@ class ControllerConfig:
         Changes of the model speed smaller than this do not trigger a switch.
     speed_source : str
         ``flight_state`` (FlightState vx) or ``odom`` (Odometry twist.linear.x).
+    ramp_step_mps : float
+        A desired speed farther than this from the model speed is approached in steps of
+        this size (``core/ramp.py``); 0 jumps at once, the paper's rule. [0, 50] m/s.
+    ramp_dwell_s : float
+        Flying time of each intermediate gait before the next step, [0, 60] s.
     warn_throttle_s : float
         Throttle period of repeated warnings about rejected commands.
     """
@@ -88,6 +93,8 @@ class ControllerConfig:
     closed_loop_wingbeats: int = 20
     closed_loop_deadband_mps: float = 0.05
     speed_source: str = 'flight_state'
+    ramp_step_mps: float = 0.0
+    ramp_dwell_s: float = 2.0
     warn_throttle_s: float = 2.0
 
     def __post_init__(self) -> None:
@@ -107,6 +114,8 @@ class ControllerConfig:
         _check_range('closed_loop_wingbeats', float(self.closed_loop_wingbeats), 1.0, 100.0)
         _check_range('closed_loop_deadband_mps', self.closed_loop_deadband_mps, 0.0, 5.0)
         _check_range('warn_throttle_s', self.warn_throttle_s, 0.0, 3600.0)
+        _check_range('ramp_step_mps', self.ramp_step_mps, 0.0, 50.0)
+        _check_range('ramp_dwell_s', self.ramp_dwell_s, 0.0, 60.0)
         if self.horizon_s < 2 * self.sample_dt_s:
             raise ValueError(f'horizon_s={self.horizon_s} must be >= 2 * sample_dt_s')
         if self.speed_source not in ('flight_state', 'odom'):

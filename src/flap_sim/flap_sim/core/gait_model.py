@@ -253,6 +253,15 @@ class PiecewiseGaitModel:
         """The flying piece's 8 genes for ``speed_mps`` (see ``GaitModel.kinematics``)."""
         return self.piece(speed_mps).kinematics(speed_mps)
 
+    def edge_toward(self, current_mps: float, target_mps: float) -> float | None:
+        """Where a change from ``current_mps`` to ``target_mps`` leaves the current piece: its
+        domain's end facing the target, when another piece flies the target; else None."""
+        here, there = self.piece(current_mps), self.piece(target_mps)
+        if here is there:
+            return None
+        lo, hi = here.speed_domain_mps
+        return hi if target_mps > current_mps else lo
+
 
 #: What ``load_gait_model`` returns.
 AnyGaitModel = GaitModel | PiecewiseGaitModel
