@@ -32,8 +32,8 @@ them all. A speed is flown by the piece whose domain holds it (the one it lies d
 where domains overlap), else by the piece whose domain is nearest, at that domain's edge. It
 exists because one polynomial per gene cannot follow a front whose gaits jump between families:
 level flight below 10 m/s needs twice the dihedral amplitude and the shortest period, and a
-single fit across both families gave gaits that fly neither (diving at 29 m/s, or 16 m altitude
-bands, where each family's own fit flies level).
+single fit across both families gave gaits that fly neither (diving to 28.5 m/s, or 12 m altitude
+bands, where each family's own fit keeps within about 3 m).
 """
 
 from __future__ import annotations
