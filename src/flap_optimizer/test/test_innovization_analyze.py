@@ -221,9 +221,18 @@ def test_speed_range_fits_one_stretch_of_the_front(experiment_dir, tmp_path):
     with open(tmp_path / 'piece' / 'merged_front.csv') as fh:
         speeds = [float(r['speed_mps']) for r in csv.DictReader(fh)]
     assert speeds and all(12.0 <= v <= 20.0 for v in speeds)
-    for bad, text in ((['40', '50'], 'no front point flies within'),
-                      (['20', '12'], 'must be finite with 0 <= lo < hi')):
+    for bad, text in ((['40', '50'], r'no front point inside speed \[40, 50\]'),
+                      (['20', '12'], 'speed range .* must be finite with 0 <= lo < hi')):
         args = parser.parse_args(['analyze', str(experiment_dir), '--out', str(tmp_path / 'x'),
                                   '--speed-range', *bad])
         with pytest.raises(ValueError, match=text):
             args.func(args)
+    # a box in objective space: the synthetic U needs 24 + 0.3 (v - 10.7)^2 W
+    args = parser.parse_args(['analyze', str(experiment_dir), '--out', str(tmp_path / 'box'),
+                              '--speed-range', '12', '30', '--power-range', '30', '200'])
+    assert args.func(args) == 0
+    with open(tmp_path / 'box' / 'merged_front.csv') as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows and all(float(r['power_w']) >= 30.0 and float(r['speed_mps']) >= 12.0
+                        for r in rows)
+    assert min(float(r['speed_mps']) for r in rows) > 15.0  # 30 W is reached at 15.2 m/s

@@ -14,6 +14,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from flap_optimizer.innovization.figures import plot_front, plot_parameters
 from flap_optimizer.innovization.front import MergedFront, merge_fronts
 from flap_optimizer.innovization.models import (
@@ -80,25 +82,34 @@ def analyze_runs(runs: Sequence[RunFront], out_dir: str | Path,
 
 def analyze(paths: Sequence[str | Path], out_dir: str | Path,
             settings: FitSettings | None = None,
-            speed_range: tuple[float, float] | None = None) -> AnalysisResult:
+            speed_range: tuple[float, float] | None = None,
+            power_range: tuple[float, float] | None = None) -> AnalysisResult:
     """Discover runs under ``paths`` (run dirs, parents, bags) and analyse them.
 
-    ``speed_range`` = (lo, hi) keeps only the runs' points flying within it: one piece of a
-    piecewise model (one family of gaits) is fitted on its own stretch of the front.
+    ``speed_range`` and ``power_range`` = (lo, hi) keep only the runs' points inside that box
+    of objective space: one piece of a piecewise model (one family of gaits) is fitted on its
+    own branch of the front. Near 10 m/s two families fly the same speeds at 30 W and 190 W,
+    so a speed range alone cannot separate them.
     """
     runs = discover(paths)
     LOG.info('found %d run(s): %s', len(runs), ', '.join(r.label for r in runs))
-    if speed_range is not None:
-        lo, hi = speed_range
+    box = [(r, name) for r, name in ((speed_range, 'speed'), (power_range, 'power'))
+           if r is not None]
+    for (lo, hi), name in box:
         if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo < hi):
-            raise ValueError(f'speed range [{lo}, {hi}] must be finite with 0 <= lo < hi')
+            raise ValueError(f'{name} range [{lo}, {hi}] must be finite with 0 <= lo < hi')
+    if box:
         kept = []
         for r in runs:
-            inside = (r.speed_mps >= lo) & (r.speed_mps <= hi)
+            inside = np.ones(r.speed_mps.shape, dtype=bool)
+            for (lo, hi), name in box:
+                values = r.speed_mps if name == 'speed' else r.power_w
+                inside &= (values >= lo) & (values <= hi)
             if inside.any():
                 kept.append(replace(r, genes=r.genes[inside], speed_mps=r.speed_mps[inside],
                                     power_w=r.power_w[inside]))
         if not kept:
-            raise ValueError(f'no front point flies within [{lo:g}, {hi:g}] m/s')
+            raise ValueError('no front point inside ' + ' and '.join(
+                f'{name} [{lo:g}, {hi:g}]' for (lo, hi), name in box))
         runs = kept
     return analyze_runs(runs, out_dir, settings)

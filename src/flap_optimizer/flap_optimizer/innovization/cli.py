@@ -40,6 +40,9 @@ def register_analyze(subparsers: Any) -> None:
     p.add_argument('--speed-range', type=float, nargs=2, metavar=('LO', 'HI'), default=None,
                    help='fit only the front points flying LO-HI m/s (one piece of a piecewise '
                    'model: see flap calibrate with several models)')
+    p.add_argument('--power-range', type=float, nargs=2, metavar=('LO', 'HI'), default=None,
+                   help='fit only the front points needing LO-HI W (with --speed-range: a box '
+                   'around one branch)')
     p.set_defaults(func=_run_analyze)
 
 
@@ -51,7 +54,8 @@ def _run_analyze(args: argparse.Namespace) -> int:
                  if v is not None}
     settings = FitSettings(method=args.selection, seed=args.seed, **overrides)
     result = analyze(args.paths, args.out, settings,
-                     speed_range=tuple(args.speed_range) if args.speed_range else None)
+                     speed_range=tuple(args.speed_range) if args.speed_range else None,
+                     power_range=tuple(args.power_range) if args.power_range else None)
     s = result.summary
     print(f"{s['n_points']} Pareto points, {s['speed_min_mps']:.2f}-{s['speed_max_mps']:.2f} "
           f"m/s, minimum {s['min_power_w']:.2f} W at {s['min_power_speed_mps']:.2f} m/s "
