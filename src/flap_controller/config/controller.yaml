@@ -17,8 +17,8 @@ controller:
     kp: 0.0                     # PI proportional gain [0, 10] (slow integral only: see README)
     ki: 0.02                    # PI integral gain, 1/s [0, 10]
     max_correction_mps: 5.0     # |correction| bound (anti-windup clamps the integral too)
-    closed_loop_wingbeats: 20   # wingbeats per measurement and between corrections [1, 100]
-    closed_loop_deadband_mps: 0.05  # smaller model-speed changes do not trigger a switch
+    closed_loop_wingbeats: 40   # wingbeats per measurement and between corrections [1, 100]
+    closed_loop_deadband_mps: 0.3   # smaller model-speed changes do not trigger a switch
     speed_source: flight_state  # flight_state (FlightState vx) | odom (twist.linear.x)
     ramp_step_mps: 0.0          # > 0: reach a far speed in steps this big (0: jump, as the paper) [0, 50]
     ramp_dwell_s: 2.0           # flying time of each intermediate gait [0, 60] s

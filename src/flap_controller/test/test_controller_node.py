@@ -251,7 +251,8 @@ def test_fuzz_desired_speed_1000_messages(controller):
 
 def test_closed_loop_removes_a_steady_offset(controller):
     proc, model = controller('closed_loop:=true', 'kp:=0.5', 'ki:=0.5',
-                             'closed_loop_wingbeats:=2', 'initial_speed_mps:=12.0')
+                             'closed_loop_wingbeats:=2', 'closed_loop_deadband_mps:=0.05',
+                             'initial_speed_mps:=12.0')
     sim = FakeSim('lockstep', vx_of_model_speed=lambda v: v - 1.5)
     try:
         assert sim.wait_for(lambda: sim.latest is not None and sim.model_speed, 20.0)

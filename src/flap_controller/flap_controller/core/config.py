@@ -63,7 +63,13 @@ class ControllerConfig:
     closed_loop_wingbeats : int
         Wingbeats averaged per measurement, and between two corrections.
     closed_loop_deadband_mps : float
-        Changes of the model speed smaller than this do not trigger a switch.
+        Changes of the model speed smaller than this do not trigger a switch. Each correction
+        is a gait switch, and a switch re-excites the phugoid (120 s flights, one each): with
+        20 wingbeats and 0.05 m/s the README's piecewise model stayed within 1 % at 8 of 9
+        speeds, not at 20 m/s (2.1 %: the loop sampled a +-3 m/s oscillation and switched
+        every 5 s), and the demo's model gave 1.8 / 0.2 / 0.8 % at 11 / 13 / 15 m/s; with
+        these defaults (40, 0.3) all nine (8-25 m/s) were within 0.5 %, the demo's
+        0.7 / 0.9 / 1.1 %.
     speed_source : str
         ``flight_state`` (FlightState vx) or ``odom`` (Odometry twist.linear.x).
     ramp_step_mps : float
@@ -90,8 +96,8 @@ class ControllerConfig:
     kp: float = 0.0
     ki: float = 0.02
     max_correction_mps: float = 5.0
-    closed_loop_wingbeats: int = 20
-    closed_loop_deadband_mps: float = 0.05
+    closed_loop_wingbeats: int = 40
+    closed_loop_deadband_mps: float = 0.3
     speed_source: str = 'flight_state'
     ramp_step_mps: float = 0.0
     ramp_dwell_s: float = 2.0
