@@ -1,7 +1,7 @@
 """Latin-hypercube probe of a slow-flight box: writes the level gaits slower than 10 m/s.
 
 This is how ``docs/slow_flight_seed.csv`` was found (one level gait, 9.22 m/s, 454 W, out of
-4000; about 2 min on 2 cores). The box is narrower than the design box where it matters for
+4000; about 1 min on 2 cores). The box is narrower than the design box where it matters for
 slow flight: large dihedral amplitude, short periods, positive twist offsets (more incidence).
 
     .venv/bin/python scripts/slow_seed_probe.py --out docs/slow_flight_seed.csv

@@ -175,9 +175,9 @@ def run_flight(spec: FlightSpec) -> Path:
         if not spin_until(lambda: all(c.service_is_ready() for c in (reset, pause, params))
                           or not sim.running(), 30.0) or not sim.running():
             raise RuntimeError(f'sim did not start:\n{sim.log_text()[-2000:]}')
-        running = spec.mode != 'lockstep'
-        if running:
-            call(pause, SetBool.Request(data=True), 'pause')
+        # paused in every mode: a lockstep sim would otherwise fly the controller's initial
+        # gait, streamed as soon as it starts, and be seconds ahead before the first command
+        call(pause, SetBool.Request(data=True), 'pause')
         call(reset, ResetSimulation.Request(initial_speed=float(spec.initial_speed_mps)),
              'reset')
         # 2. the recorder, subscribed to the sim's topics before anything moves (this node's
@@ -210,15 +210,15 @@ def run_flight(spec: FlightSpec) -> Path:
             chunks['t'] = max(chunks['t'], msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
 
         node.create_subscription(JointTrajectory, '/joint_command', on_chunk, 10)
-        # the first command reaches a paused (or lockstep, waiting) simulator at t = 0, so the
-        # chunk it triggers is flown from t = 0 and not from wherever a running sim has got to
+        # the first command reaches the paused simulator at t = 0, so the chunk it triggers
+        # is flown from t = 0 and not from wherever a running sim would have got to
         pub.publish(Float64(data=float(steps.pop(0)[1])))
-        if running:  # resume once the controller's first chunk is out (it waits clock_wait_s)
-            if not spin_until(lambda: chunks['n'] > 0, 30.0):
-                raise RuntimeError(f'no joint_command from the controller:\n'
-                                   f'{controller.log_text()[-2000:]}')
-            spin_until(lambda: False, 0.2)  # delivered to the sim too
-            call(pause, SetBool.Request(data=False), 'resume')
+        # resume once the controller's first chunk is out (it waits clock_wait_s)
+        if not spin_until(lambda: chunks['n'] > 0, 30.0):
+            raise RuntimeError(f'no joint_command from the controller:\n'
+                               f'{controller.log_text()[-2000:]}')
+        spin_until(lambda: False, 0.2)  # delivered to the sim too
+        call(pause, SetBool.Request(data=False), 'resume')
         deadline = time.monotonic() + spec.wall_timeout_s
         while latest['t'] < spec.duration_s - 1e-6:
             if _STOP.is_set():
@@ -228,7 +228,7 @@ def run_flight(spec: FlightSpec) -> Path:
                 LOG.warning('flight %s: %s (stopped)', spec.name, invalid['reason'])
                 spec.note = invalid['reason']
                 break
-            if latest['t'] >= stops[0] - 1e-6:  # paused there: command, then on to the next
+            if stops and latest['t'] >= stops[0] - 1e-6:  # paused there: command, go on
                 stops.pop(0)
                 before, sent = taken['n'], 0
                 while steps and steps[0][0] <= latest['t'] + 1e-6:
