@@ -66,10 +66,10 @@ class ControllerConfig:
         Changes of the model speed smaller than this do not trigger a switch. Each correction
         is a gait switch, and a switch re-excites the phugoid (120 s flights, one each): with
         20 wingbeats and 0.05 m/s the README's piecewise model stayed within 1 % at 8 of 9
-        speeds, not at 20 m/s (2.1 %: the loop sampled a +-3 m/s oscillation and switched
-        every 5 s), and the demo's model gave 1.8 / 0.2 / 0.8 % at 11 / 13 / 15 m/s; with
-        these defaults (40, 0.3) all nine (8-25 m/s) were within 0.5 %, the demo's
-        0.7 / 0.9 / 1.1 %.
+        speeds, not at 20 m/s (2.6 %: the loop sampled a +-3 m/s oscillation and switched
+        every 5 s), though the demo's model gave 0.2 / 0.0 / 0.3 % at 11 / 13 / 15 m/s; with
+        these defaults (40, 0.3) all nine (8-25 m/s) were within 0.3 %, the demo's
+        0.7 / 0.9 / 0.7 %.
     speed_source : str
         ``flight_state`` (FlightState vx) or ``odom`` (Odometry twist.linear.x).
     ramp_step_mps : float
