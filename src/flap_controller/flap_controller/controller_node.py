@@ -36,7 +36,7 @@ from flap_controller.core.ramp import ramp_next
 from flap_controller.core.streaming import StreamPolicy, plan_chunk
 from flap_controller.core.switching import KinematicsSwitcher, SwitchState
 from flap_msgs.msg import FlightState, WingKinematics
-from flap_sim.core.gait_model import PiecewiseGaitModel, load_gait_model
+from flap_sim.core.gait_model import load_gait_model
 from flap_sim.ros_util import run_node
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
@@ -184,9 +184,8 @@ class ControllerNode(Node):
             return
         clamped, was_clamped = self.model.clamp_speed(v)
         if was_clamped:
-            pieces = getattr(self.model, 'pieces', (self.model,))
             domain = ' and '.join(f'[{p.speed_domain_mps[0]:g}, {p.speed_domain_mps[1]:g}]'
-                                  for p in pieces)
+                                  for p in self.model.pieces)
             self._warn('clamped', f'desired_speed {v:g} m/s outside the model domain '
                        f'{domain} m/s: clamped to {clamped:g} m/s')
         if self._desired != clamped:
@@ -223,10 +222,9 @@ class ControllerNode(Node):
         """Command the first step toward ``goal_mps``: all of it, unless ramping or leaving
         a piece of a piecewise model (then that piece's edge first, see ``core/ramp.py``)."""
         step = ramp_next(self._model_speed, goal_mps, self.config.ramp_step_mps)
-        if isinstance(self.model, PiecewiseGaitModel):
-            edge = self.model.edge_toward(self._model_speed, step)
-            if edge is not None and abs(edge - self._model_speed) > 1e-6:
-                step = edge
+        edge = self.model.edge_toward(self._model_speed, step)
+        if edge is not None and abs(edge - self._model_speed) > 1e-6:
+            step = edge
         self._ramp_goal = None if step == goal_mps else goal_mps
         self._command(step)
 

@@ -211,6 +211,15 @@ class GaitModel:
         genes = np.where(np.isfinite(genes), genes, 0.5 * (DESIGN_LOWER + DESIGN_UPPER))
         return np.clip(genes, DESIGN_LOWER, DESIGN_UPPER)
 
+    @property
+    def pieces(self) -> tuple[GaitModel, ...]:
+        """A plain model is its own only piece (the interface of ``PiecewiseGaitModel``)."""
+        return (self,)
+
+    def edge_toward(self, current_mps: float, target_mps: float) -> float | None:
+        """A plain model has no piece to leave: None (see ``PiecewiseGaitModel``)."""
+        return None
+
 
 @dataclass(frozen=True)
 class PiecewiseGaitModel:
