@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Every benchmark behind the README's figures, one after the other (run on an otherwise idle
+# Every benchmark behind docs/benchmarks.md, one after the other (run on an otherwise idle
 # machine: these 2-core machines are noisy; each benchmark measures its ratios side by side).
 set -euo pipefail
 cd "$(dirname "$0")/.."

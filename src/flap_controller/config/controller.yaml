@@ -14,7 +14,7 @@ controller:
     clock_wait_s: 0.5           # use_sim_time: wall wait for the first /clock before streaming
     six_joints: false           # command left_*/right_* joints instead of the 3 symmetric ones
     closed_loop: false          # PI correction of the model input speed
-    kp: 0.0                     # PI proportional gain [0, 10] (slow integral only: see README)
+    kp: 0.0                     # PI proportional gain [0, 10] (slow integral: docs/design.md)
     ki: 0.02                    # PI integral gain, 1/s [0, 10]
     max_correction_mps: 5.0     # |correction| bound (anti-windup clamps the integral too)
     closed_loop_wingbeats: 40   # wingbeats per measurement and between corrections [1, 100]

@@ -1,4 +1,4 @@
-"""Wings-fixed glide, lift and stall anchors of PHYSICS.md (checked first)."""
+"""Wings-fixed glide, lift and stall anchors of docs/physics.md (checked first)."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""Vacuum, energy balance, convergence and streamed-joint anchors of PHYSICS.md."""
+"""Vacuum, energy balance, convergence and streamed-joint anchors of docs/physics.md."""
 
 import math
 from dataclasses import replace

@@ -25,7 +25,7 @@ def seeded_population(n: int, seed: int, near_trim_fraction: float = 0.5) -> np.
 
     Off by default (``algorithm.initial_population: seeded``). A fraction ``near_trim_fraction``
     of the individuals is drawn around the unpowered glide trim: twist offsets within +-3 deg
-    of 0 (PHYSICS.md: only such offsets fly at all at random), small to moderate flapping and
+    of 0 (docs/physics.md: only such offsets fly at all at random), small to moderate flapping and
     twist amplitudes, any period and phases; the rest is a Latin hypercube over the whole box,
     so the search still sees everything.
     """

@@ -1,6 +1,6 @@
 """Aircraft parameters (frozen dataclasses), their YAML loader and the derived wing geometry.
 
-Two inconsistencies of the published data are settled as PHYSICS.md recommends:
+Two inconsistencies of the published data are settled as docs/physics.md sets out:
 
 * span 1.93 m and area 0.407 m^2 give b^2/S = 9.15, not the stated aspect ratio 8.5. The
   geometry (chord, strip areas) uses b and S; ``aspect_ratio`` = 8.5 appears only in the
@@ -33,7 +33,7 @@ def _check(name: str, value: float, lo: float, hi: float) -> None:
 
 @dataclass(frozen=True)
 class Aircraft:
-    """Every parameter of the flapping-wing model of PHYSICS.md (SI units), with its default.
+    """Every parameter of the flapping-wing model of docs/physics.md (SI units), with its default.
 
     Attributes
     ----------

@@ -1,6 +1,6 @@
 """Reference dynamics of the flapping-wing aircraft: derivatives(t, state, inputs, params).
 
-This is the model of PHYSICS.md written to be read: plain numpy, one half-wing computed and
+This is the model of docs/physics.md written to be read: plain numpy, one half-wing computed and
 mirrored. State (world frame, z up): ``[x, z, pitch, vx, vz, pitch_rate]`` of the reference
 point (the system CG with the wings at DI = 0). Inputs: joint angles, rates and accelerations
 ``q, qd, qdd`` = (DI, TWi, TWe) of the left half-wing (the right one mirrors it).
