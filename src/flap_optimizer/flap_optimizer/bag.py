@@ -62,14 +62,18 @@ def generation_message(ts: Any, record: dict[str, Any]) -> Any:
 
 
 def write_generation_bag(journal: Path, bag: Path) -> int:
-    """(Re)write ``bag`` from ``journal``; return the number of messages written."""
+    """(Re)write ``bag`` from ``journal``; return the number of messages written.
+
+    The whole journal is read and checked first: a corrupt one raises ``ValueError`` and
+    leaves an existing bag as it was."""
+    records = read_journal(journal)
     if bag.exists():
         shutil.rmtree(bag)
     ts = typestore()
     count = 0
     with Writer(bag, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
         conn = writer.add_connection(TOPIC, MSGTYPE, typestore=ts)
-        for record in read_journal(journal):
+        for record in records:
             msg = generation_message(ts, record)
             stamp_ns = int(record.get('stamp_ns', 1_000_000_000 * int(record['generation'])))
             writer.write(conn, stamp_ns, ts.serialize_cdr(msg, MSGTYPE))

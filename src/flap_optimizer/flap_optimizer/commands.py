@@ -127,6 +127,10 @@ def _run_backend(config: ExperimentConfig, out: Path, resume: bool,
         finally:
             backend.close()
     else:
+        if resume:  # refuse a bad run dir in one line before any sim instance starts
+            from flap_optimizer.core.experiment import check_resumable
+
+            check_resumable(config, out)
         from flap_optimizer.ros_backend import run_with_ros
 
         summaries = run_with_ros(config, out, resume=resume, namespaces=namespaces)

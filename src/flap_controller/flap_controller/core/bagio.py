@@ -227,27 +227,61 @@ class SplitBagWriter:
 
 def read_messages(path: str | Path,
                   topics: tuple[str, ...] | None = None) -> Iterator[tuple[str, str, int, Any]]:
-    """Yield ``(topic, msgtype, log_time_ns, message)`` from a bag (any rosbags-readable bag)."""
+    """Yield ``(topic, msgtype, log_time_ns, message)`` from a bag (any rosbags-readable bag).
+
+    Any read error - a bag that does not open, a damaged file, a message whose bytes do not
+    decode as its type - raises a one-line ``ValueError`` naming the bag and, for a message,
+    its topic and index on that topic (0-based, in log-time order).
+    """
     path = Path(path)
     if not path.exists():
         raise ValueError(f'bag {str(path)!r} does not exist')
     try:
         reader = AnyReader([path])
         reader.open()
-    except Exception as err:  # rosbags raises several error types
-        raise ValueError(f'bag {str(path)!r} is not readable: {err}') from None
+    except Exception as err:  # noqa: BLE001 - rosbags raises several error types
+        raise ValueError(f'bag {str(path)!r} is not readable: {_one_line(err)}') from None
+    counts: dict[str, int] = {}
+    where = 'before its first message'
     try:
         conns = [c for c in reader.connections if topics is None or c.topic in topics]
-        for conn, t_ns, raw in reader.messages(connections=conns):
-            yield conn.topic, conn.msgtype, t_ns, reader.deserialize(raw, conn.msgtype)
+        messages = reader.messages(connections=conns)
+        while True:
+            try:
+                item = next(messages, None)
+            except Exception as err:  # noqa: BLE001 - damaged storage: any error type
+                raise ValueError(f'bag {str(path)!r} is damaged {where}: '
+                                 f'{_one_line(err)}') from None
+            if item is None:
+                return
+            conn, t_ns, raw = item
+            index = counts.get(conn.topic, 0)
+            counts[conn.topic] = index + 1
+            try:
+                msg = reader.deserialize(raw, conn.msgtype)
+            except Exception as err:  # noqa: BLE001 - truncated/garbled CDR: any error type
+                raise ValueError(f'bag {str(path)!r}: message {index} on topic {conn.topic} '
+                                 f'({conn.msgtype}, {len(raw)} bytes) does not decode: '
+                                 f'{_one_line(err)}') from None
+            where = f'after message {index} on topic {conn.topic}'
+            yield conn.topic, conn.msgtype, t_ns, msg
     finally:
         reader.close()
 
 
+def _one_line(err: BaseException) -> str:
+    """``Type: message`` of an exception, on one line."""
+    text = ' '.join(str(err).split())
+    return f'{type(err).__name__}: {text}' if text else type(err).__name__
+
+
 def bag_topics(path: str | Path) -> dict[str, str]:
-    """Topic -> type of a bag."""
-    reader = AnyReader([Path(path)])
-    reader.open()
+    """Topic -> type of a bag (one-line ``ValueError`` if it does not open)."""
+    try:
+        reader = AnyReader([Path(path)])
+        reader.open()
+    except Exception as err:  # noqa: BLE001 - rosbags raises several error types
+        raise ValueError(f'bag {str(path)!r} is not readable: {_one_line(err)}') from None
     try:
         return {c.topic: c.msgtype for c in reader.connections}
     finally:

@@ -52,7 +52,7 @@ def run_all(config: ExperimentConfig, out_dir: Path, backend: Backend, *, resume
     if not resume:
         write_spec(out_dir, config)
     else:
-        _check_resumable(config, out_dir)
+        check_resumable(config, out_dir)
     summaries: list[RunSummary] = []
     for experiment in config.runs.experiments:
         for k in range(config.runs.runs):
@@ -65,8 +65,12 @@ def run_all(config: ExperimentConfig, out_dir: Path, backend: Backend, *, resume
     return summaries
 
 
-def _check_resumable(config: ExperimentConfig, out_dir: Path) -> None:
-    """Validate every existing checkpoint before touching any file (no half-resumed state)."""
+def check_resumable(config: ExperimentConfig, out_dir: Path) -> None:
+    """Validate every existing checkpoint and journal before touching any file.
+
+    No half-resumed state: a missing, foreign, corrupt or hostile file anywhere raises one
+    clear ``ValueError`` before any run directory is written."""
+    from flap_optimizer.core.archive import JOURNAL_NAME, read_journal
     from flap_optimizer.core.checkpoint import load_checkpoint
 
     found = False
@@ -74,7 +78,12 @@ def _check_resumable(config: ExperimentConfig, out_dir: Path) -> None:
         for k in range(config.runs.runs):
             d = run_dir(out_dir, experiment, k)
             if d.exists() and any(d.iterdir()):
-                load_checkpoint(d / CHECKPOINT_NAME)  # raises a clear ValueError
+                state = load_checkpoint(d / CHECKPOINT_NAME)  # raises a clear ValueError
+                records = read_journal(d / JOURNAL_NAME, limit=state['journal'])
+                if len(records) != state['generation']:
+                    raise ValueError(f'journal {d / JOURNAL_NAME} holds {len(records)} '
+                                     f'generations, its checkpoint {state["generation"]}; '
+                                     'results were left untouched')
                 found = True
     if not found:
         raise ValueError(f'{out_dir} holds no started run to resume')

@@ -23,7 +23,7 @@ from pymoo.operators.mutation.pm import PM
 from pymoo.operators.sampling.rnd import FloatRandomSampling
 from pymoo.problems.static import StaticProblem
 
-from flap_optimizer.core.archive import ArchiveWriter, GenerationJournal, write_front
+from flap_optimizer.core.archive import JOURNAL_NAME, ArchiveWriter, GenerationJournal, write_front
 from flap_optimizer.core.backend import Backend
 from flap_optimizer.core.checkpoint import CHECKPOINT_NAME, load_checkpoint, save_checkpoint
 from flap_optimizer.core.config import ExperimentConfig, config_from_mapping, same_results_config
@@ -127,7 +127,7 @@ class Run:
             state = self._fresh_state()
         total = self.config.algorithm.generations
         archive = ArchiveWriter(self.dir / 'archive.csv', state['archive'] if resume else None)
-        journal = GenerationJournal(self.dir / 'generations.journal',
+        journal = GenerationJournal(self.dir / JOURNAL_NAME,
                                     state['journal'] if resume else None)
         if not resume:
             self._write_run_json(state, status='running')
@@ -206,7 +206,7 @@ class Run:
         plot_history(self.dir / 'hypervolume.png', state['hv_history'],
                      f'{self.experiment} run {self.run}')
         if self.bag_writer is not None:
-            self.bag_writer(self.dir / 'generations.journal', self.dir / 'run.mcap')
+            self.bag_writer(self.dir / JOURNAL_NAME, self.dir / 'run.mcap')
         self._write_run_json(state, status='complete')
 
     def _write_run_json(self, state: dict[str, Any], status: str) -> None:

@@ -1,0 +1,84 @@
+"""A bag read error is one line naming the bag, the topic and the message index; no traceback."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from flap_controller.core.analysis import load_flight
+from flap_controller.core.bagio import make_typestore, read_messages
+
+STATE = 'flap_msgs/msg/FlightState'
+FLOAT = 'std_msgs/msg/Float64'
+
+
+def _state(ts, t_s: float, vx: float):
+    cls = ts.types[STATE]
+    time_cls = ts.types['builtin_interfaces/msg/Time']
+    header = ts.types['std_msgs/msg/Header'](
+        stamp=time_cls(sec=int(t_s), nanosec=int(round((t_s % 1) * 1e9))), frame_id='world')
+    return cls(header=header, x=vx * t_s, z=0.0, vx=vx, vz=0.0, pitch=0.0, pitch_rate=0.0,
+               airspeed=vx, angle_of_attack=0.0, joint_angles=np.zeros(3),
+               joint_rates=np.zeros(3), positive_power=1.0, net_power=1.0, energy=0.0,
+               status=0, reason='')
+
+
+def _write_bag(path, corrupt_at: int | None, n: int = 4):
+    """An MCAP bag: /desired_speed once, then ``n`` FlightState messages, one truncated."""
+    ts = make_typestore()
+    with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
+        speed = writer.add_connection('/desired_speed', FLOAT, typestore=ts)
+        state = writer.add_connection('/flight_state', STATE, typestore=ts)
+        writer.write(speed, 1, ts.serialize_cdr(ts.types[FLOAT](data=11.0), FLOAT))
+        for i in range(n):
+            raw = bytes(ts.serialize_cdr(_state(ts, 0.5 * i, 11.0), STATE))
+            if i == corrupt_at:
+                raw = raw[:len(raw) // 3]  # truncated CDR
+            writer.write(state, 1000 + i, raw)
+    return path
+
+
+def test_a_good_bag_reads_whole(tmp_path):
+    bag = _write_bag(tmp_path / 'good', corrupt_at=None)
+    got = [(topic, getattr(m, 'vx', None)) for topic, _, _, m in read_messages(bag)]
+    assert got == [('/desired_speed', None)] + [('/flight_state', 11.0)] * 4
+    assert load_flight(bag).vx_mps.tolist() == [11.0] * 4
+
+
+def test_a_corrupt_message_is_one_line_naming_bag_topic_and_index(tmp_path):
+    bag = _write_bag(tmp_path / 'bad', corrupt_at=2)
+    seen = []
+    with pytest.raises(ValueError) as err:
+        for topic, _, _, _ in read_messages(bag):
+            seen.append(topic)
+    assert seen == ['/desired_speed', '/flight_state', '/flight_state']  # those before it
+    msg = str(err.value)
+    assert '\n' not in msg
+    assert str(bag) in msg and 'message 2 on topic /flight_state' in msg, msg
+    assert 'does not decode' in msg and STATE in msg
+
+
+def test_bag_analyze_on_a_corrupt_message_exits_2_with_one_line(tmp_path):
+    bag = _write_bag(tmp_path / 'bad', corrupt_at=1)
+    done = subprocess.run([sys.executable, '-m', 'flap_sim.cli', 'bag-analyze', str(bag),
+                           '--out', str(tmp_path / 'out'), '--window', '0.5'],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'Traceback' not in done.stderr, done.stderr
+    assert lines[0].startswith(f"flap bag-analyze: error: bag '{bag}': message 1 on topic "
+                               '/flight_state'), lines[0]
+    assert not (tmp_path / 'out' / 'speed_table.md').exists()
+
+
+def test_a_damaged_bag_file_is_one_line(tmp_path):
+    bag = _write_bag(tmp_path / 'damaged', corrupt_at=None)
+    mcap = next(bag.glob('*.mcap'))
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[:len(data) // 2])  # no footer, no summary: cut mid-chunk
+    with pytest.raises(ValueError) as err:
+        list(read_messages(bag))
+    msg = str(err.value)
+    assert '\n' not in msg and str(bag) in msg, msg
