@@ -15,7 +15,7 @@ algorithm:
 protocol:
   duration_s: 60.0
   window_s: 20.0
-  dt_s: 0.001
+  dt_s: 0.005
   initial_speed_mps: 11.0
   altitude_band_m: 1.0
 runs:
@@ -28,8 +28,9 @@ evaluation:
   chunk_size: 0       # 0 = one chunk per instance, whole blocks of 16 lanes
   goal_timeout_s: 600.0
   retries: 3
+  server_wait_s: 10.0  # running instances (--instances-namespaces) not found by then: error
 hypervolume:          # fixed reference, HV normalized to [0, 1] (see core/hypervolume.py)
   speed_min_mps: 0.0
   speed_max_mps: 40.0
   power_ref_w: 500.0
-aircraft: null        # built-in aircraft of PHYSICS.md
+aircraft: null        # built-in aircraft of docs/physics.md

@@ -6,14 +6,14 @@ sim:
     real_time_factor: 1.0       # realtime mode: sim seconds per wall second [0.01, 100]
     publish_state: true         # false: pure evaluator (no odom/joint_states/flight_state/clock)
     publish_clock: true         # publish /clock (the node drives sim time)
-    dt_s: 0.001                 # RK4 step [1e-5, 1e-2] (read-only)
+    dt_s: 0.005                 # RK4 step [1e-5, 1e-2] (read-only; docs/benchmarks.md)
     initial_speed_mps: 11.0     # reset speed [3, 40]
     aircraft_file: ''           # aircraft YAML; '' = built-in defaults (read-only)
     state_rate_hz: 100.0        # odom, joint_states, flight_state [1, 1000]
     clock_rate_hz: 100.0        # /clock [1, 1000]
     update_rate_hz: 100.0       # realtime mode wall-clock tick [1, 1000]
-    fast_chunk_steps: 200       # fast/lockstep: steps per tick, callbacks run between [1, 1e5]
-    max_steps_per_update: 2000  # realtime mode catch-up cap per tick [1, 1e6]
+    fast_chunk_steps: 40        # fast/lockstep: steps per tick (0.2 s), callbacks between [1, 1e5]
+    max_steps_per_update: 400   # realtime mode catch-up cap per tick (2 s) [1, 1e6]
     max_command_age_s: 1.0      # joint_command header.stamp may be this far in the past [0, 3600]
     max_command_horizon_s: 3600.0  # last point at most this far ahead [0.01, 86400]
     max_trajectory_points: 200000  # knots in one command and in the buffer [1, 1e6]

@@ -6,13 +6,15 @@ import argparse
 import csv
 import json
 import math
+import os
+import platform
 import time
 from dataclasses import asdict, replace
 
 import numpy as np
 
 from flap_sim.core.aircraft import load_aircraft
-from flap_sim.core.batch import default_threads, evaluate_batch, fly_batch
+from flap_sim.core.batch import DEFAULT_PRECISION, default_threads, evaluate_batch, fly_batch
 from flap_sim.core.evaluation import result_from_raw
 from flap_sim.core.kinematics import (
     CLI_NAMES,
@@ -25,6 +27,9 @@ from flap_sim.core.lanes import LANES
 from flap_sim.core.protocol import EvaluationProtocol
 from flap_sim.core.reference import TRAJECTORY_COLUMNS, evaluate_reference
 from flap_sim.core.units import deg_to_rad, rad_to_deg
+
+#: Spacing of the rows of ``flap evaluate --trajectory`` [s].
+TRAJECTORY_PERIOD_S = 0.01
 
 #: Default gait (CLI units): flies level near 11 m/s with the default aircraft and protocol.
 DEFAULT_GAIT: dict[str, float] = {
@@ -66,14 +71,14 @@ def _evaluate(args: argparse.Namespace) -> int:
         result = evaluate_reference(genes, protocol, aircraft)
         traj = None
     else:
-        every = 10 if args.trajectory else 0
+        every = max(1, round(TRAJECTORY_PERIOD_S / protocol.dt_s)) if args.trajectory else 0
         start = time.perf_counter()
         raw, _, traj = fly_batch(genes[None, :], protocol, aircraft, record_every=every)
         result = result_from_raw(raw[0], protocol, time.perf_counter() - start)
     if args.trajectory:
         if traj is None:
             raise ValueError('--trajectory is not available with --reference')
-        rows = traj[0][: int(result.sim_time_s / protocol.dt_s) // 10 + 1]
+        rows = traj[0][: int(round(result.sim_time_s / protocol.dt_s)) // every + 1]
         with open(args.trajectory, 'w', newline='', encoding='utf-8') as handle:
             writer = csv.writer(handle)
             writer.writerow(TRAJECTORY_COLUMNS)
@@ -104,16 +109,43 @@ def register_evaluate(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _throughput(genes: np.ndarray, protocol: EvaluationProtocol, cores: int, kernel: str,
-                repeats: int) -> tuple[float, float, list[float]]:
+                repeats: int, precision: str | None = None) -> tuple[float, float, list[float]]:
     """(best wall s, simulated s, all wall times) of evaluating ``genes`` ``repeats`` times."""
     walls = []
     sim_s = 0.0
     for _ in range(max(1, repeats)):
         start = time.perf_counter()
-        results = evaluate_batch(genes, protocol, threads=cores, kernel=kernel)
+        results = evaluate_batch(genes, protocol, threads=cores, kernel=kernel,
+                                 precision=precision)
         walls.append(time.perf_counter() - start)
         sim_s = sum(r.sim_time_s for r in results)
     return min(walls), sim_s, walls
+
+
+#: The configuration before the convergence study (issue 12): 1 ms steps, all float64.
+PREVIOUS_DT_S = 1e-3
+PREVIOUS_PRECISION = 'float64'
+#: The paper's protocol: 3 runs x 2 experiments x population 500 x 1000 generations.
+PAPER_EVALUATIONS = 3 * 2 * 500 * 1000
+
+
+def cpu_description() -> dict[str, object]:
+    """The CPU model and its SIMD extensions (from /proc/cpuinfo where there is one)."""
+    model, flags = platform.processor() or platform.machine(), set()
+    try:
+        with open('/proc/cpuinfo', encoding='utf-8') as handle:
+            for line in handle:
+                key, _, value = line.partition(':')
+                if key.strip() == 'model name':
+                    model = value.strip()
+                elif key.strip() == 'flags':
+                    flags = set(value.split())
+                    break
+    except OSError:
+        pass
+    vector = sorted(f for f in flags if f.startswith(('avx', 'sse4', 'fma')))
+    return {'cpu_model': model, 'vector_extensions': vector,
+            'logical_cpus': os.cpu_count()}
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -123,6 +155,7 @@ def _bench(args: argparse.Namespace) -> int:
     if args.population < 1:
         raise ValueError(f'population={args.population} outside the allowed range [1, 100000]')
     protocol = EvaluationProtocol()
+    previous = replace(protocol, dt_s=PREVIOUS_DT_S)
     rng = np.random.default_rng(0)
     base = np.array([parse_gait([])])
     genes = np.repeat(base, args.population, axis=0)
@@ -130,9 +163,13 @@ def _bench(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     tiny = replace(protocol, duration_s=0.1, window_s=0.05)
     evaluate_batch(np.repeat(genes[:1], LANES, axis=0), tiny, threads=1)
+    evaluate_batch(np.repeat(genes[:1], LANES, axis=0), tiny, threads=1,
+                   precision=PREVIOUS_PRECISION)
     evaluate_batch(genes[:1], tiny, threads=1, kernel='scalar')
     compile_s = time.perf_counter() - start
     batch_s, sim_s, walls = _throughput(genes, protocol, cores, 'lanes', args.repeats)
+    prev_s, prev_sim_s, prev_walls = _throughput(genes, previous, cores, 'lanes', args.repeats,
+                                                 PREVIOUS_PRECISION)
     n_scalar = min(args.population, cores)
     scalar_s, scalar_sim_s, _ = _throughput(genes[:n_scalar], protocol, cores, 'scalar', 1)
     short = replace(protocol, duration_s=args.reference_seconds,
@@ -141,17 +178,32 @@ def _bench(args: argparse.Namespace) -> int:
     ref = evaluate_reference(genes[0], short)
     ref_s = time.perf_counter() - start
     batch_rate = sim_s / batch_s / cores
+    prev_rate = prev_sim_s / prev_s / cores
     scalar_rate = scalar_sim_s / scalar_s / min(cores, n_scalar)
     ref_rate = ref.sim_time_s / ref_s
+    machine_cores = os.cpu_count() or cores
+    paper_sim_s = PAPER_EVALUATIONS * protocol.duration_s
     out = {
+        **cpu_description(),
         'cores': cores,
         'population': args.population,
         'lanes_per_worker': LANES,
         'jit_compile_or_cache_load_s': compile_s,
+        'dt_s': protocol.dt_s,
+        'precision': DEFAULT_PRECISION,
         'batch_wall_s': batch_s,
         'batch_wall_s_all_repeats': walls,
         'batch_evals_per_s_per_core': args.population / batch_s / cores,
         'batch_sim_seconds_per_s_per_core': batch_rate,
+        'previous_configuration': {'dt_s': PREVIOUS_DT_S, 'precision': PREVIOUS_PRECISION},
+        'previous_sim_seconds_per_s_per_core': prev_rate,
+        'previous_wall_s_all_repeats': prev_walls,
+        'default_over_previous': batch_rate / prev_rate,
+        'make_paper_hours_estimate': paper_sim_s / (batch_rate * machine_cores) / 3600.0,
+        'make_paper_estimate_note': (
+            f'{PAPER_EVALUATIONS:,} evaluations of {protocol.duration_s:g} s at this rate on '
+            f'all {machine_cores} cores of this machine; an upper bound, since every '
+            'evaluation is counted as flying the whole protocol (invalid gaits stop early)'),
         'scalar_kernel_sim_seconds_per_s_per_core': scalar_rate,
         'scalar_kernel_evals_per_s_per_core': scalar_rate / protocol.duration_s,
         'lanes_over_scalar_kernel': batch_rate / scalar_rate,
@@ -161,7 +213,6 @@ def _bench(args: argparse.Namespace) -> int:
                           f'to the {protocol.duration_s:g} s protocol by simulated seconds',
         'speedup': batch_rate / ref_rate,
         'strips_per_half_wing': 10,
-        'dt_s': protocol.dt_s,
     }
     if args.population < 2 * LANES * cores:
         out['note'] = (f'the lane kernel fills {LANES} lanes per core: populations below '
@@ -176,7 +227,11 @@ def _bench(args: argparse.Namespace) -> int:
 
 def register_bench(subparsers: argparse._SubParsersAction) -> None:
     """Add ``flap bench``."""
-    p = subparsers.add_parser('bench', help='batch-engine and reference throughput')
+    p = subparsers.add_parser(
+        'bench', help='batch-engine throughput: default vs previous configuration',
+        description='Batch-engine throughput of the default configuration and of the previous '
+        'one (dt 1 ms, float64) side by side, the CPU, and the estimated wall time of '
+        '`make paper` on this machine.')
     p.add_argument('--json', action='store_true', help='print JSON')
     p.add_argument('--cores', type=int, default=None, help='threads for the batch engine')
     p.add_argument('--population', type=int, default=64, help='gaits in the batch')

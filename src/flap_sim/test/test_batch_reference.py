@@ -7,7 +7,7 @@ import pytest
 
 from flap_sim.core import vecmath
 from flap_sim.core.batch import MIN_LANE_POPULATION, evaluate_batch
-from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER
+from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER, GENE_NAMES
 from flap_sim.core.protocol import STATUSES, EvaluationProtocol
 from flap_sim.core.reference import evaluate_reference
 
@@ -21,7 +21,7 @@ def _random(n: int, seed: int) -> np.ndarray:
 
 
 def _agree(genes: np.ndarray, protocol: EvaluationProtocol) -> None:
-    batch = evaluate_batch(genes, protocol)
+    batch = evaluate_batch(genes, protocol, precision='float64')
     for g, b in zip(genes, batch, strict=True):
         r = evaluate_reference(g, protocol)
         assert b.status == r.status
@@ -79,6 +79,18 @@ def test_outside_box_and_nonfinite_are_invalid():
     _check_values(results)
     assert all(r.status == 'invalid' and 'outside' in r.reason for r in results)
     assert evaluate_reference(genes[0], SHORT).status == 'invalid'
+    # rows inside the box but for one non-finite gene: only the non-finite guard refuses them
+    inside = _random(3, 9)
+    spoilt = [(0, 1, math.nan), (1, 0, math.inf), (2, 5, -math.inf)]
+    for row, gene, value in spoilt:
+        inside[row, gene] = value
+    results = evaluate_batch(inside, SHORT)
+    _check_values(results)
+    for (row, gene, _), r in zip(spoilt, results, strict=True):
+        for got in (r, evaluate_reference(inside[row], SHORT)):
+            assert got.status == 'invalid' and got.sim_time_s == 0.0  # refused, not flown
+            assert got.reason == f'{GENE_NAMES[gene]} outside the design box', got.reason
+            assert math.isfinite(got.violation)
 
 
 def test_invalid_violation_grows_when_earlier():
@@ -109,7 +121,7 @@ def test_vecmath_matches_libm():
 
 def test_lane_kernel_equals_scalar_kernel_and_reference():
     genes = _random(40, 9)
-    lanes = evaluate_batch(genes, SHORT, kernel='lanes')
+    lanes = evaluate_batch(genes, SHORT, kernel='lanes', precision='float64')
     scalar = evaluate_batch(genes, SHORT, kernel='scalar')
     for a, b in zip(lanes, scalar, strict=True):
         assert a.status == b.status
@@ -156,3 +168,43 @@ def test_results_do_not_depend_on_batch_size_or_chunking():
                  for r in evaluate_batch(genes[s:s + size], protocol, threads=1)]
         assert [(r.speed_mps, r.power_w, r.net_power_w, r.violation, r.status) for r in parts] == [
             (r.speed_mps, r.power_w, r.net_power_w, r.violation, r.status) for r in whole]
+
+
+def test_mixed_precision_is_close_to_float64_and_deterministic():
+    """float32 strips move results by parts in 1e6 on short flights, the same bits every time."""
+    genes = _random(24, 13)
+    protocol = EvaluationProtocol(duration_s=2.0, window_s=1.0)
+    f64 = evaluate_batch(genes, protocol, precision='float64')
+    mixed = evaluate_batch(genes, protocol, precision='mixed')
+    again = evaluate_batch(genes[::-1], protocol, precision='mixed', threads=1)[::-1]
+    assert any(a.speed_mps != b.speed_mps for a, b in zip(f64, mixed, strict=True))
+    for a, b, c in zip(f64, mixed, again, strict=True):
+        assert (b.speed_mps, b.power_w, b.status) == (c.speed_mps, c.power_w, c.status)
+        if a.status != 'invalid':
+            assert b.status == a.status
+            assert b.speed_mps == pytest.approx(a.speed_mps, rel=1e-5, abs=1e-6)
+            assert b.power_w == pytest.approx(a.power_w, rel=1e-5, abs=1e-6)
+
+
+def test_vecmath_float32_matches_libm():
+    rng = np.random.default_rng(14)
+    y = (rng.normal(size=5000) * rng.choice([1e-3, 1.0, 1e3], 5000)).astype(np.float32)
+    x = rng.normal(size=5000).astype(np.float32)
+    for a, b in list(zip(y, x, strict=True)) + [(0.0, -1.0), (-0.0, -1.0), (0.0, 0.0),
+                                                (1.0, 0.0), (-1.0, 0.0), (-0.0, 2.0)]:
+        got = vecmath.atan2_f32(np.float32(a), np.float32(b))
+        assert got == pytest.approx(math.atan2(float(a), float(b)), rel=3e-7, abs=1e-30)
+    for v in rng.uniform(-80.0, 80.0, 5000).astype(np.float32):
+        got = vecmath.exp_f32(v)
+        assert got == pytest.approx(math.exp(float(v)), rel=3e-7)
+
+
+@pytest.mark.parametrize('shape', [(8, 7), (7,), (2, 8, 1), (0,), (3, 9)])
+def test_population_must_be_n_by_8(shape):
+    with pytest.raises(ValueError, match=r'\(N, 8\) array.*got shape'):
+        evaluate_batch(np.zeros(shape), SHORT)
+
+
+def test_unknown_precision_is_refused():
+    with pytest.raises(ValueError, match='precision=.*not one of mixed, float64'):
+        evaluate_batch(_random(2, 15), SHORT, precision='half')

@@ -73,8 +73,24 @@ def test_energy_balance_in_air():
     assert mean_net == pytest.approx(rhs, rel=0.01)
 
 
-def test_streamed_joints_match_analytic():
+def test_staged_joints_match_analytic():
+    """Joints sampled at the stage times (the sim node's streaming) fly the analytic gait."""
     protocol = EvaluationProtocol(duration_s=1.0, window_s=0.5)
+    a, b = Simulator(protocol=protocol), Simulator(protocol=protocol)
+    n = int(round(1.0 / protocol.dt_s))
+    a.step_kinematics_many(GAIT, n)
+    t = 0.5 * protocol.dt_s * np.arange(2 * n + 1)
+    joints = [np.array([joint_angles(GAIT, tt)[i] for tt in t]) for i in range(3)]
+    assert b.step_many_staged(*joints) == n
+    np.testing.assert_allclose(b.state, a.state, rtol=1e-12, atol=1e-12)
+    assert b.energy_used_j == pytest.approx(a.energy_used_j, rel=1e-12)
+    with pytest.raises(ValueError, match=r'\(2n \+ 1, 3\)'):
+        b.step_many_staged(joints[0][:2], joints[1][:2], joints[2][:2])
+
+
+def test_streamed_joints_match_analytic():
+    """``step`` holds the acceleration over a step: O(dt^3) in the joints, fine at 1 ms."""
+    protocol = EvaluationProtocol(duration_s=1.0, window_s=0.5, dt_s=1e-3)
     a, b = Simulator(protocol=protocol), Simulator(protocol=protocol)
     pa, pb, va, vb = [], [], [], []
     for _ in range(500):

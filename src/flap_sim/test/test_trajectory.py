@@ -268,7 +268,7 @@ def test_sim_config_validation_and_yaml():
         sim_config_from_mapping({'spam': 1})
     assert math.degrees(CFG.dihedral_limit_rad) == pytest.approx(45.0)
     assert math.degrees(CFG.twist_limit_rad) == pytest.approx(67.5)
-    assert CFG.state_every_steps == 10
+    assert CFG.state_every_steps == 2  # 100 Hz at 5 ms steps
     assert set(DESCRIPTIONS) == set(FIELD_NAMES)
     from pathlib import Path
     path = Path(__file__).resolve().parents[1] / 'config' / 'sim.yaml'

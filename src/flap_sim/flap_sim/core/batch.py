@@ -34,6 +34,12 @@ from flap_sim.core.simulator import initial_alpha_rad
 
 KERNELS = ('lanes', 'scalar')
 
+#: Arithmetic of the lane kernel: 'mixed' (per-strip aerodynamics in float32, state and
+#: everything else float64; the default, chosen by the criterion of ``convergence.py``) or
+#: 'float64' (everything double; agrees with the numpy reference to ~1e-12).
+PRECISIONS = ('mixed', 'float64')
+DEFAULT_PRECISION = 'mixed'
+
 
 #: Fewest individuals per lane-kernel worker (idle lanes cost as much as busy ones). Small
 #: populations still run on the lane kernel: its result for a gait does not depend on which
@@ -48,19 +54,38 @@ def _workers(n_active: int, threads: int) -> int:
     return max(1, min(threads, n_active // MIN_LANE_POPULATION))
 
 
+def population_array(genes: np.ndarray) -> np.ndarray:
+    """``genes`` as a contiguous float64 (N, 8) array; one gait (8,) becomes (1, 8).
+
+    Anything else is refused with its shape named (never reshaped: an (8, 7) array is not
+    seven gaits).
+    """
+    g = np.asarray(genes, dtype=np.float64)
+    if g.ndim == 1 and g.shape[0] == 8:
+        g = g[None, :]
+    if g.ndim != 2 or g.shape[1] != 8:
+        raise ValueError(f'genes must be an (N, 8) array of gaits (GENE_NAMES order), '
+                         f'got shape {tuple(np.shape(genes))}')
+    return np.ascontiguousarray(g)
+
+
 def fly_batch(genes: np.ndarray, protocol: EvaluationProtocol = DEFAULT_PROTOCOL,
               aircraft: Aircraft | None = None, threads: int | None = None,
-              record_every: int = 0, kernel: str = 'lanes'
+              record_every: int = 0, kernel: str = 'lanes', precision: str | None = None,
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fly a population; return (raw records (N, RAW_SIZE), active mask, trajectories).
 
     Rows of inactive individuals (outside the box) are zeros. Trajectories (N, rows,
     ``TRAJECTORY_COLUMNS``) are filled only when ``record_every`` > 0 (scalar kernel).
-    ``kernel``: 'lanes' (SIMD over the population, default) or 'scalar'.
+    ``kernel``: 'lanes' (SIMD over the population, default) or 'scalar' (float64 only).
+    ``precision``: one of ``PRECISIONS`` (None: ``DEFAULT_PRECISION``).
     """
     if kernel not in KERNELS:
         raise ValueError(f'kernel={kernel!r} not one of {", ".join(KERNELS)}')
-    g = np.ascontiguousarray(np.asarray(genes, dtype=np.float64).reshape(-1, 8))
+    precision = DEFAULT_PRECISION if precision is None else precision
+    if precision not in PRECISIONS:
+        raise ValueError(f'precision={precision!r} not one of {", ".join(PRECISIONS)}')
+    g = population_array(genes)
     ac = aircraft or Aircraft()
     params = model_params(ac)
     n = g.shape[0]
@@ -93,7 +118,7 @@ def fly_batch(genes: np.ndarray, protocol: EvaluationProtocol = DEFAULT_PROTOCOL
             fly_lanes(  # type: ignore[call-arg]
                 order, _workers(order.size, numba.get_num_threads()), g_safe, theta0,
                 float(protocol.initial_speed_mps), n_steps, k_ws, protocol.dt_s, guards, *arrays,
-                raw, math.cos(it), math.sin(it))
+                raw, math.cos(it), math.sin(it), precision == 'mixed')
     finally:
         numba.set_num_threads(previous)
     return raw, active, traj
@@ -101,18 +126,21 @@ def fly_batch(genes: np.ndarray, protocol: EvaluationProtocol = DEFAULT_PROTOCOL
 
 def evaluate_batch(genes: np.ndarray, protocol: EvaluationProtocol = DEFAULT_PROTOCOL,
                    aircraft: Aircraft | None = None, threads: int | None = None,
-                   kernel: str = 'lanes') -> list[EvaluationResult]:
+                   kernel: str = 'lanes', precision: str | None = None
+                   ) -> list[EvaluationResult]:
     """Evaluate a population ``genes`` (N, 8), SI, ``GENE_NAMES`` order, in parallel.
 
     Never raises for a bad gait and never returns NaN: gene vectors outside the design box (or
     non-finite) are not simulated and come back ``invalid`` with a reason; diverging flights come
     back ``invalid`` with the guard that stopped them. ``threads`` = None uses numba's default
     (``NUMBA_NUM_THREADS``). ``wall_time_s`` of each result is the batch wall time / N.
-    ``kernel`` = 'scalar' runs the previous (one individual per thread) kernel.
+    ``kernel`` = 'scalar' runs the one-individual-per-thread float64 kernel; ``precision``
+    selects the lane kernel's arithmetic (``PRECISIONS``). ``genes`` must be (N, 8) or (8,).
     """
-    g = np.asarray(genes, dtype=np.float64).reshape(-1, 8)
+    g = population_array(genes)
     start = time.perf_counter()
-    raw, active, _ = fly_batch(g, protocol, aircraft, threads, kernel=kernel)
+    raw, active, _ = fly_batch(g, protocol, aircraft, threads, kernel=kernel,
+                               precision=precision)
     wall = (time.perf_counter() - start) / max(1, g.shape[0])
     return [result_from_raw(raw[i], protocol, wall) if active[i]
             else outside_box_result(g[i], protocol) for i in range(g.shape[0])]

@@ -7,7 +7,8 @@ row offset a compile-time constant) and runs each piece of a stage as a loop ove
 which LLVM vectorizes. libm's atan2/exp/sin/cos would stop it, so ``vecmath`` replaces them
 (about one ulp from libm: batch and reference still agree to ~1e-12, far inside the 1e-9 gate).
 Lanes have their own step counter: a lane whose individual finishes (guard trip or end of the
-protocol) is refilled at once from the worker's queue, so early failures cost nothing extra.
+protocol) is refilled at once from a queue the workers share, so early failures cost nothing
+extra and the workers finish together.
 Every lane computes exactly what it would compute alone, so results do not depend on the lane,
 the worker or the thread count.
 """
@@ -112,11 +113,15 @@ from flap_sim.core.scalar_kernel import (
     P_SIZE,
     _guard,
 )
-from flap_sim.core.vecmath import PREFER_512_BIT  # noqa: F401  (re-exported)
+from flap_sim.core.vecmath import (
+    PREFER_512_BIT,  # noqa: F401  (re-exported)
+    fetch_add,
+)
 
 #: Individuals per worker advanced together (a multiple of the widest SIMD vector).
 LANES = 16
 L = LANES
+_F0, _F1, _F2 = np.float32(0.0), np.float32(1.0), np.float32(2.0)
 
 # rows of the work array
 R_G = 0  # 8 genes
@@ -134,7 +139,8 @@ R_KA = 80  # kinematics at t, t + dt/2, t + dt and a scratch set for refills
 R_KB = R_KA + K_SIZE
 R_KC = R_KB + K_SIZE
 R_KN = R_KC + K_SIZE
-N_ROWS = R_KN + K_SIZE
+R_F = R_KN + K_SIZE  # stage scratch: f_x, f_z, m_y, wing C_L, m g_x, m g_z, m_y(g) (7)
+N_ROWS = R_F + 7
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
@@ -284,8 +290,32 @@ def _panel_air(W, kb, k, ln, u, w, thd):  # noqa: ANN001, ANN202
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
-def _strips(W, k, j0, j1, half_rho_c, cst, st_s, st_w):  # noqa: ANN001, ANN202
-    """Strip forces of strips j0..j1 (all on panel ``k``) summed into the panel sums."""
+def _coefficients_f32(alpha, sin_alpha, cos_alpha, a, a0, cd0, ki, stall, inv_scale):  # noqa: ANN001, ANN202, E501
+    """``_coefficients`` in float32 (every argument a float32)."""
+    cl_lin = a * (alpha - a0)
+    cd_lin = cd0 + ki * cl_lin * cl_lin
+    cl_plate = _F2 * sin_alpha * cos_alpha
+    cd_plate = cd0 + _F2 * sin_alpha * sin_alpha
+    sigma = _F1 / (_F1 + vm.exp_f32(-(abs(alpha) - stall) * inv_scale))
+    return (cl_lin + sigma * (cl_plate - cl_lin), cd_lin + sigma * (cd_plate - cd_lin))
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _strips(W, k, j0, j1, half_rho_c, cst, st_s, st_w, single, S):  # noqa: ANN001, ANN202
+    """Strip forces of strips j0..j1 (all on panel ``k``) summed into the panel sums.
+
+    ``single``: the per-strip arithmetic in float32 (twice the lanes per SIMD register), with
+    the float32 scratch ``S``; the state stays float64.
+    """
+    if single:
+        _strips_f32(W, k, j0, j1, half_rho_c, cst, st_s, st_w, S)
+    else:
+        _strips_f64(W, k, j0, j1, half_rho_c, cst, st_s, st_w)
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _strips_f64(W, k, j0, j1, half_rho_c, cst, st_s, st_w):  # noqa: ANN001, ANN202
+    """``_strips`` in float64."""
     a, a0, cd0, ki = cst[C_A], cst[C_A0], cst[C_CD0], cst[C_KI]
     stall, inv_scale = cst[C_STALL], 1.0 / cst[C_SCALE]
     rp = (R_PAN + 4 * k) * L
@@ -311,6 +341,48 @@ def _strips(W, k, j0, j1, half_rho_c, cst, st_s, st_w):  # noqa: ANN001, ANN202
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
+def _strips_f32(W, k, j0, j1, half_rho_c, cst, st_s, st_w, S):  # noqa: ANN001, ANN202
+    """``_strips`` with float32 arithmetic (every constant cast, so nothing promotes).
+
+    ``S`` is the worker's float32 scratch (8, L): the panel's air-velocity coefficients in
+    rows 4..7 and its four force sums, accumulated lane by lane, in rows 0..3; the sums are
+    written to W once.
+    """
+    fa, fa0 = np.float32(cst[C_A]), np.float32(cst[C_A0])
+    fcd0, fki = np.float32(cst[C_CD0]), np.float32(cst[C_KI])
+    fstall, finv = np.float32(cst[C_STALL]), np.float32(1.0 / cst[C_SCALE])
+    rp = (R_PAN + 4 * k) * L
+    rs = (R_SUM + 4 * k) * L
+    ac, pan = S[:4], S[4:]
+    for ln in range(L):
+        for m in range(4):
+            pan[m, ln] = np.float32(W[rp + m * L + ln])
+            ac[m, ln] = _F0
+    for j in range(j0, j1):
+        fs = np.float32(st_s[j])
+        fhw = np.float32(half_rho_c * st_w[j])
+        for ln in range(L):
+            wc = pan[0, ln] + fs * pan[1, ln]
+            wn = pan[2, ln] + fs * pan[3, ln]
+            vv = np.sqrt(wc * wc + wn * wn)
+            ok = vv > _F0
+            inv = _F1 / (vv if ok else _F1)
+            alpha = vm.atan2_f32(wn, -wc)
+            cl, cd = _coefficients_f32(alpha, wn * inv, -wc * inv, fa, fa0, fcd0, fki, fstall,
+                                       finv)
+            h = fhw * vv
+            f_c = h * (cl * wn + cd * wc) if ok else _F0
+            f_n = h * (-cl * wc + cd * wn) if ok else _F0
+            ac[0, ln] += f_c
+            ac[1, ln] += f_n
+            ac[2, ln] += fs * f_c
+            ac[3, ln] += fs * f_n
+    for ln in range(L):
+        for m in range(4):
+            W[rs + m * L + ln] = np.float64(ac[m, ln])
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
 def _panel_load(W, kb, k, ln):  # noqa: ANN001, ANN202
     """(f_x, f_z, m_y) of panel ``k`` of both wings in lane ``ln``."""
     b = (kb + k * P_SIZE) * L + ln
@@ -328,9 +400,9 @@ def _stage_post(W, ry, kb, rdy, cst, cit, sit):  # noqa: ANN001, ANN202
     rho, g = cst[C_RHO], cst[C_G]
     stall, inv_scale = cst[C_STALL], 1.0 / cst[C_SCALE]
     lt, m_tot = cst[C_LT], cst[C_M]
-    for ln in range(L):
+    for ln in range(L):  # wing and fuselage (each piece of the stage in a loop of its own:
+        # one loop holding all of it does not vectorize)
         u, w, cth, sth = W[R_U * L + ln], W[R_W * L + ln], W[R_CTH * L + ln], W[R_STH * L + ln]
-        thd = W[(ry + 5) * L + ln]
         fx0, fz0, m0 = _panel_load(W, kb, 0, ln)
         fx1, fz1, m1 = _panel_load(W, kb, 1, ln)
         fwx = (0.0 + fx0) + fx1
@@ -341,8 +413,19 @@ def _stage_post(W, ry, kb, rdy, cst, cit, sit):  # noqa: ANN001, ANN202
         ffx, ffz = kf * u, kf * w
         denom = 0.5 * rho * speed * speed * speed * cst[C_SW]
         dpos = denom > 0.0
-        cl_wing = (-w * fwx + u * fwz) / (denom if dpos else 1.0) if dpos else 0.0
-        eps = cst[C_DW] * cl_wing
+        W[(R_F + 3) * L + ln] = (-w * fwx + u * fwz) / (denom if dpos else 1.0) if dpos else 0.0
+        gx, gz = -g * sth, -g * cth
+        s1x, s1z = W[(kb + K_S1X) * L + ln], W[(kb + K_S1Z) * L + ln]
+        W[R_F * L + ln] = fwx + ffx
+        W[(R_F + 1) * L + ln] = fwz + ffz
+        W[(R_F + 2) * L + ln] = mw
+        W[(R_F + 4) * L + ln] = m_tot * gx
+        W[(R_F + 5) * L + ln] = m_tot * gz
+        W[(R_F + 6) * L + ln] = s1x * gz - s1z * gx
+    for ln in range(L):  # tail
+        u, w = W[R_U * L + ln], W[R_W * L + ln]
+        thd = W[(ry + 5) * L + ln]
+        eps = cst[C_DW] * W[(R_F + 3) * L + ln]
         atx, atz = -u, -(w - thd * lt)
         wct = atx * cit + atz * sit
         wnt = -atx * sit + atz * cit
@@ -358,11 +441,14 @@ def _stage_post(W, ry, kb, rdy, cst, cit, sit):  # noqa: ANN001, ANN202
         ftx = ftc * cit - ftn * sit if tok else 0.0
         ftz = ftc * sit + ftn * cit if tok else 0.0
         m_tail = -lt * ftz
-        gx, gz = -g * sth, -g * cth
+        W[R_F * L + ln] = W[R_F * L + ln] + ftx + W[(R_F + 4) * L + ln]
+        W[(R_F + 1) * L + ln] = W[(R_F + 1) * L + ln] + ftz + W[(R_F + 5) * L + ln]
+        W[(R_F + 2) * L + ln] = W[(R_F + 2) * L + ln] + m_tail + W[(R_F + 6) * L + ln]
+    for ln in range(L):  # the 3x3 solve
+        cth, sth = W[R_CTH * L + ln], W[R_STH * L + ln]
+        thd = W[(ry + 5) * L + ln]
         s1x, s1z = W[(kb + K_S1X) * L + ln], W[(kb + K_S1Z) * L + ln]
-        fx = fwx + ffx + ftx + m_tot * gx
-        fz = fwz + ffz + ftz + m_tot * gz
-        m_o = mw + m_tail + (s1x * gz - s1z * gx)
+        fx, fz, m_o = W[R_F * L + ln], W[(R_F + 1) * L + ln], W[(R_F + 2) * L + ln]
         r1 = fx + thd * thd * s1x + 2.0 * thd * W[(kb + K_S2Z) * L + ln] - W[(kb + K_S3X) * L + ln]
         r2 = fz + thd * thd * s1z - 2.0 * thd * W[(kb + K_S2X) * L + ln] - W[(kb + K_S3Z) * L + ln]
         r3 = m_o - 2.0 * thd * W[(kb + K_PDOT) * L + ln] - W[(kb + K_PCROSS) * L + ln]
@@ -380,7 +466,7 @@ def _stage_post(W, ry, kb, rdy, cst, cit, sit):  # noqa: ANN001, ANN202
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
-def _derivs(W, ry, kb, rdy, cst, st_s, st_w, n_in, cit, sit):  # noqa: ANN001, ANN202
+def _derivs(W, ry, kb, rdy, cst, st_s, st_w, n_in, cit, sit, single, S):  # noqa: ANN001, ANN202, E501
     """State derivative of rows ry.. into rows rdy..; body accelerations into R_ACC."""
     rho = cst[C_RHO]
     half_rho_c = 0.5 * rho * cst[C_CHORD]
@@ -394,8 +480,8 @@ def _derivs(W, ry, kb, rdy, cst, st_s, st_w, n_in, cit, sit):  # noqa: ANN001, A
         W[R_U * L + ln], W[R_W * L + ln], W[R_CTH * L + ln], W[R_STH * L + ln] = u, w, cth, sth
         _panel_air(W, kb, 0, ln, u, w, thd)
         _panel_air(W, kb, 1, ln, u, w, thd)
-    _strips(W, 0, 0, n_in, half_rho_c, cst, st_s, st_w)
-    _strips(W, 1, n_in, ns, half_rho_c, cst, st_s, st_w)
+    _strips(W, 0, 0, n_in, half_rho_c, cst, st_s, st_w, single, S)
+    _strips(W, 1, n_in, ns, half_rho_c, cst, st_s, st_w, single, S)
     _stage_post(W, ry, kb, rdy, cst, cit, sit)
 
 
@@ -486,10 +572,15 @@ def _load(W, rec, ln, ind, genes, theta0, speed0, n_steps_arr, k_ws_arr):  # noq
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _run_worker(idx, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, cst, st_s, st_w,  # noqa: ANN001, ANN202, E501
-                st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel, raw, cit, sit):
-    """Fly the individuals ``idx`` through LANES lanes, refilling lanes as individuals finish."""
+def _run_worker(idx, queue, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, cst, st_s,  # noqa: ANN001, ANN202, E501
+                st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel, raw, cit, sit, single):
+    """Fly individuals of ``idx`` through LANES lanes, refilling lanes as individuals finish.
+
+    Every worker takes its next individual from the shared counter ``queue[0]`` (an atomic
+    fetch-and-add), so the workers finish together whatever the mix of short and long flights.
+    """
     W = np.zeros(N_ROWS * L)
+    S = np.zeros((8, L), dtype=np.float32)
     mom = _moments(pt_s, pt_xi, pt_m, pt_panel)
     rec = np.zeros((L, RAW_SIZE))
     lane_ind = np.full(L, -1, dtype=np.int64)
@@ -498,13 +589,12 @@ def _run_worker(idx, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, c
     for ln in range(L):  # idle lanes fly a harmless gait that is never recorded
         W[(R_G + 1) * L + ln] = 0.5
         W[(R_Y + 2) * L + ln], W[(R_Y + 3) * L + ln] = theta0, speed0
-    nxt = 0
     live = 0
     for ln in range(L):
+        nxt: int = fetch_add(queue, 1)  # type: ignore[call-arg]
         if nxt < idx.size:
             _load(W, rec, ln, idx[nxt], genes, theta0, speed0, n_steps_arr, k_ws_arr)
             lane_ind[ln] = idx[nxt]
-            nxt += 1
             live += 1
     _kin(W, R_KA, cst, mom)
     half = 0.5 * dt
@@ -516,20 +606,20 @@ def _run_worker(idx, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, c
         for ln in range(L):
             W[R_T * L + ln] = steps[ln] * dt + dt
         _kin(W, R_KC, cst, mom)
-        _derivs(W, R_Y, R_KA, R_K1, cst, st_s, st_w, n_in, cit, sit)
+        _derivs(W, R_Y, R_KA, R_K1, cst, st_s, st_w, n_in, cit, sit, single, S)
         _joint_power(W, cst, mom)
         for m in range(6):
             for ln in range(L):
                 W[(R_YT + m) * L + ln] = W[(R_Y + m) * L + ln] + half * W[(R_K1 + m) * L + ln]
-        _derivs(W, R_YT, R_KB, R_K2, cst, st_s, st_w, n_in, cit, sit)
+        _derivs(W, R_YT, R_KB, R_K2, cst, st_s, st_w, n_in, cit, sit, single, S)
         for m in range(6):
             for ln in range(L):
                 W[(R_YT + m) * L + ln] = W[(R_Y + m) * L + ln] + half * W[(R_K2 + m) * L + ln]
-        _derivs(W, R_YT, R_KB, R_K3, cst, st_s, st_w, n_in, cit, sit)
+        _derivs(W, R_YT, R_KB, R_K3, cst, st_s, st_w, n_in, cit, sit, single, S)
         for m in range(6):
             for ln in range(L):
                 W[(R_YT + m) * L + ln] = W[(R_Y + m) * L + ln] + dt * W[(R_K3 + m) * L + ln]
-        _derivs(W, R_YT, R_KC, R_K4, cst, st_s, st_w, n_in, cit, sit)
+        _derivs(W, R_YT, R_KC, R_K4, cst, st_s, st_w, n_in, cit, sit, single, S)
         for m in range(6):
             for ln in range(L):
                 W[(R_YT + m) * L + ln] = W[(R_Y + m) * L + ln] + sixth * (
@@ -579,11 +669,11 @@ def _run_worker(idx, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, c
                     raw[ind, m] = r[m]
                 lane_ind[ln] = -1
                 live -= 1
+                nxt = fetch_add(queue, 1)  # type: ignore[call-arg]
                 if nxt < idx.size:
                     _load(W, rec, ln, idx[nxt], genes, theta0, speed0, n_steps_arr, k_ws_arr)
                     lane_ind[ln] = idx[nxt]
                     steps[ln] = 0
-                    nxt += 1
                     live += 1
                     fresh[ln] = True
                     refill = True
@@ -600,17 +690,14 @@ def _run_worker(idx, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, c
 
 @numba.njit(cache=True, parallel=True, nogil=True, error_model='numpy')
 def fly_lanes(order, n_workers, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, cst,  # noqa: ANN001, ANN202, E501
-              st_s, st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel, raw, cit, sit):
-    """Fly the individuals ``order`` (indices into ``genes``), split over ``n_workers``.
+              st_s, st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel, raw, cit, sit, single):
+    """Fly the individuals ``order`` (indices into ``genes``) on ``n_workers`` workers.
 
-    Runs without the GIL (``nogil``): the sim node's executor thread keeps serving while an
-    evaluation batch runs on its worker thread.
+    The workers share one queue (``_run_worker``). Runs without the GIL (``nogil``): the sim
+    node's executor thread keeps serving while an evaluation batch runs on its worker thread.
     """
-    n = order.size
-    for c in numba.prange(n_workers):
-        lo = c * n // n_workers
-        hi = (c + 1) * n // n_workers
-        if hi > lo:
-            _run_worker(order[lo:hi], genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards,
-                        cst, st_s, st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel, raw, cit,
-                        sit)
+    queue = np.zeros(1, dtype=np.int64)
+    for _ in numba.prange(n_workers):
+        _run_worker(order, queue, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, cst,
+                    st_s, st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel, raw, cit, sit,
+                    single)

@@ -15,11 +15,11 @@ STATUSES = (STATUS_OK, STATUS_NOT_LEVEL, STATUS_INVALID)
 
 @dataclass(frozen=True)
 class EvaluationProtocol:
-    """Every number of the evaluation protocol of PHYSICS.md, with its default."""
+    """Every number of the evaluation protocol of docs/physics.md, with its default."""
 
     duration_s: float = 60.0
     window_s: float = 20.0
-    dt_s: float = 1e-3
+    dt_s: float = 5e-3
     initial_speed_mps: float = 11.0
     altitude_band_m: float = 1.0
     max_pitch_rad: float = math.radians(60.0)

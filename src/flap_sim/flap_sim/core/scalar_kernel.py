@@ -528,6 +528,39 @@ def sim_fly_streamed(work, model, imodel, steps0, q, qd, qdd, out, energy):  # n
 
 
 @numba.njit(cache=True)
+def sim_fly_staged(work, model, imodel, steps0, q, qd, qdd, out, energy):  # noqa: ANN001, ANN202, E501
+    """Fly (rows - 1) // 2 steps of joints sampled at RK4's stage times; as ``sim_fly_streamed``.
+
+    Rows 2k, 2k + 1 and 2k + 2 of q, qd, qdd ((2n + 1, 3)) are the joints at the start, the
+    middle and the end of step k, so each stage sees the commanded motion itself (no
+    acceleration held over the step).
+    """
+    cst, st_s, st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel = _unpack(model, imodel)
+    dt = model[M_DT]
+    j = work[W_J]
+    ppos = pnet = 0.0
+    reason = REASON_NONE
+    done = 0
+    for k in range((q.shape[0] - 1) // 2):
+        for m in range(3):
+            j[m], j[3 + m], j[6 + m] = q[2 * k, m], qd[2 * k, m], qdd[2 * k, m]
+        work[W_T0, 0] = (steps0 + k) * dt
+        for stage in range(3):
+            r = 2 * k + stage
+            _joint_kinematics(q[r, 0], qd[r, 0], qdd[r, 0], q[r, 1], qd[r, 1], qdd[r, 1],
+                              q[r, 2], qd[r, 2], qdd[r, 2], cst, pt_s, pt_xi, pt_m, pt_panel,
+                              work[W_KA + stage])
+        ppos, pnet, reason = _sim_rk4(work, model, imodel)
+        energy += ppos * dt
+        if k < out.shape[0]:
+            out[k, 0], out[k, 1], out[k, 2] = ppos, pnet, energy
+        if reason != REASON_NONE:
+            break
+        done += 1
+    return done, ppos, pnet, reason, energy
+
+
+@numba.njit(cache=True)
 def sim_fly_gait(work, model, imodel, steps0, genes, n, out, energy):  # noqa: ANN001, ANN202
     """Fly ``n`` steps of the gait ``genes`` from step ``steps0``; as ``sim_fly_streamed``."""
     cst, st_s, st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel = _unpack(model, imodel)

@@ -55,7 +55,7 @@ INTEGER_FIELDS = frozenset({
 class SimConfig:
     """Every setting of the sim node; these defaults are the only defaults.
 
-    Rates are in simulated time (``state_rate_hz`` 100 publishes every 10 steps of 1 ms);
+    Rates are in simulated time (``state_rate_hz`` 100 publishes every 2 steps of 5 ms);
     ``update_rate_hz`` is the wall-clock tick of the realtime mode. Joint limits are the
     envelope of the design box: dihedral +-45 deg, twists +-67.5 deg (offset +- amplitude).
     """
@@ -64,14 +64,14 @@ class SimConfig:
     real_time_factor: float = 1.0
     publish_state: bool = True
     publish_clock: bool = True
-    dt_s: float = 1e-3
+    dt_s: float = 5e-3
     initial_speed_mps: float = 11.0
     aircraft_file: str = ''
     state_rate_hz: float = 100.0
     clock_rate_hz: float = 100.0
     update_rate_hz: float = 100.0
-    fast_chunk_steps: int = 200
-    max_steps_per_update: int = 2000
+    fast_chunk_steps: int = 40
+    max_steps_per_update: int = 400
     max_command_age_s: float = 1.0
     max_command_horizon_s: float = 3600.0
     max_trajectory_points: int = 200_000

@@ -30,6 +30,7 @@ from flap_sim.core.scalar_kernel import (
     W_Y0,
     sim_arrays,
     sim_fly_gait,
+    sim_fly_staged,
     sim_fly_streamed,
 )
 from flap_sim.core.trim import glide_trim
@@ -194,6 +195,48 @@ class Simulator:
                                           self._q1, self._qd1, self._qdd1, self._no_out,
                                           self.energy_used_j))
         return self.snapshot()
+
+    def step_staged(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Snapshot:
+        """Advance one step with joints given at its start, middle and end (RK4's stages).
+
+        ``q, qd, qdd`` are (3, 3): row 0 at the step's start, row 1 at its middle, row 2 at its
+        end; column order DI, TWi, TWe. Sampling a commanded trajectory there makes every stage
+        see the commanded motion itself, as the analytic gait does (the sim node streams this
+        way: ``step`` holds the acceleration over the step, which is coarse at 5 ms).
+        """
+        self.step_many_staged(q, qd, qdd)
+        return self.snapshot()
+
+    def step_many_staged(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                         record: np.ndarray | None = None) -> int:
+        """Advance (rows - 1) // 2 steps; rows 2k, 2k+1, 2k+2 ((2n+1, 3)) are step k's stages.
+
+        As ``step_many`` otherwise (returns the steps advanced; ``record`` optional).
+        """
+        arrays = [np.ascontiguousarray(v, dtype=np.float64) for v in (q, qd, qdd)]
+        rows = arrays[0].shape[0] if arrays[0].ndim == 2 else -1
+        if rows < 1 or rows % 2 == 0 or any(a.shape != (rows, 3) for a in arrays):
+            raise ValueError("q, qd and qdd must have the same shape (2n + 1, 3): each step's "
+                             'start, middle and end')
+        n = (rows - 1) // 2
+        out = self._record(record, n)
+        if n == 0 or self.reason_code != REASON_NONE:
+            return 0
+        if not self._fast:
+            t_first = self.t_s
+
+            def one(k: int) -> Snapshot:
+                t0 = t_first + k * self._dt
+
+                def joints_at(t: float) -> Joints:
+                    r = 2 * k + min(2, max(0, round((t - t0) / (0.5 * self._dt))))
+                    return arrays[0][r], arrays[1][r], arrays[2][r]
+
+                return self._advance(joints_at)
+
+            return self._loop(one, n, out)
+        return self._finish(sim_fly_staged(  # type: ignore[call-arg]
+            self._work, self._model, self._imodel, self.steps, *arrays, out, self.energy_used_j))
 
     def step_kinematics(self, genes: np.ndarray) -> Snapshot:
         """Advance one step with the analytic sinusoidal gait ``genes`` (8, SI)."""

@@ -11,6 +11,11 @@ one ulp over the ranges the model uses (tested against ``math`` in test_batch_re
   degree-13 Taylor polynomial for |r| <= ln(2) / 2; x clamped to +-600 (2^n stays normal);
 * ``sin_cos``: Cody-Waite reduction by pi/2 (3 parts, exact for |x| < 2^20), Taylor
   polynomials on [-pi/4, pi/4].
+
+``atan2_f32`` and ``exp_f32`` are their float32 counterparts (every constant a float32, so
+the arithmetic stays in single precision and a 256-bit register holds 8 lanes instead of 4):
+the same reductions with a degree-3 polynomial for atan (least-squares fit on Chebyshev
+nodes, 8e-8 relative) and a degree-7 Taylor polynomial for exp (clamped to +-80).
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ import numba
 import numpy as np
 from llvmlite import ir
 from numba import types
+from numba.core import cgutils
 from numba.extending import intrinsic
 
 
@@ -98,6 +104,24 @@ def atan2(y: float, x: float) -> float:
 
 
 @intrinsic
+def fetch_add(typingctx, counter, value):  # noqa: ANN001, ANN202
+    """Atomically add ``value`` to ``counter[0]`` (an int64 array); return the old value.
+
+    The lane kernel's workers take their next individual from one shared counter with it.
+    """
+    sig = types.int64(counter, value)
+
+    def codegen(context, builder, signature, args):  # noqa: ANN001, ANN202
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, signature.args[0], ary,
+                                       [context.get_constant(types.intp, 0)])
+        add = context.cast(builder, args[1], signature.args[1], types.int64)
+        return builder.atomic_rmw('add', ptr, add, 'seq_cst')
+
+    return sig, codegen
+
+
+@intrinsic
 def _bits_to_double(typingctx, bits):  # noqa: ANN001, ANN202
     """Reinterpret an int64 as a float64 (a plain LLVM bitcast, vectorizable)."""
     sig = types.float64(types.int64)
@@ -129,6 +153,73 @@ def exp(x: float) -> float:
     p = p * r + 1.0
     p = p * r + 1.0
     return p * _bits_to_double((np.int64(n) + 1023) << 52)  # type: ignore[call-arg]
+
+
+_F = np.float32
+_F_PI, _F_PI_2, _F_PI_4 = _F(math.pi), _F(0.5 * math.pi), _F(0.25 * math.pi)
+_F_TAN_PI_8 = _F(_TAN_PI_8)
+_F_ZERO, _F_ONE, _F_HALF = _F(0.0), _F(1.0), _F(0.5)
+_FA0, _FA1, _FA2, _FA3 = (_F(-0.33332931995391846), _F(0.19977137446403503),
+                          _F(-0.1387222558259964), _F(0.08037756383419037))
+EXP_F32_LIMIT = 80.0
+_F_EXP_MIN, _F_EXP_MAX = _F(-EXP_F32_LIMIT), _F(EXP_F32_LIMIT)
+_F_LOG2E = _F(_LOG2E)
+_F_LN2_HI = _F(0.693359375)  # 355 / 512, exact in float32; ln 2 = hi + lo
+_F_LN2_LO = _F(math.log(2.0) - 0.693359375)
+_F_INV_FACT = tuple(_F(1.0 / math.factorial(k)) for k in range(8))
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def atan2_f32(y: np.float32, x: np.float32) -> np.float32:
+    """float32 atan2(y, x) in [-pi, pi], as ``atan2`` with a shorter polynomial."""
+    ax, ay = abs(x), abs(y)
+    hi = max(ax, ay)
+    lo = min(ax, ay)
+    big = lo > _F_TAN_PI_8 * hi
+    num = lo - hi if big else lo
+    den = lo + hi if big else hi
+    den = den if den > _F_ZERO else _F_ONE
+    t = num / den
+    z = t * t
+    p = _FA3
+    p = p * z + _FA2
+    p = p * z + _FA1
+    p = p * z + _FA0
+    r = t + t * z * p
+    r = r + _F_PI_4 if big else r
+    r = _F_PI_2 - r if ay > ax else r
+    r = _F_PI - r if x < _F_ZERO or (x == _F_ZERO and math.copysign(_F_ONE, x) < _F_ZERO) \
+        else r
+    return r if y > _F_ZERO or (y == _F_ZERO and math.copysign(_F_ONE, y) > _F_ZERO) else -r
+
+
+@intrinsic
+def _bits_to_float(typingctx, bits):  # noqa: ANN001, ANN202
+    """Reinterpret an int32 as a float32 (a plain LLVM bitcast, vectorizable)."""
+    sig = types.float32(types.int32)
+
+    def codegen(context, builder, signature, args):  # noqa: ANN001, ANN202
+        return builder.bitcast(args[0], ir.FloatType())
+
+    return sig, codegen
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def exp_f32(x: np.float32) -> np.float32:
+    """float32 e^x, clamped to [-80, 80] (2^n stays a normal float32)."""
+    xc = min(max(x, _F_EXP_MIN), _F_EXP_MAX)
+    nf = np.floor(xc * _F_LOG2E + _F_HALF)
+    r = (xc - nf * _F_LN2_HI) - nf * _F_LN2_LO
+    c = _F_INV_FACT
+    p = c[7]
+    p = p * r + c[6]
+    p = p * r + c[5]
+    p = p * r + c[4]
+    p = p * r + c[3]
+    p = p * r + c[2]
+    p = p * r + c[1]
+    p = p * r + c[0]
+    return p * _bits_to_float((np.int32(nf) + np.int32(127)) << np.int32(23))  # type: ignore[call-arg]
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
