@@ -32,7 +32,7 @@ from trajectory_msgs.msg import JointTrajectory
 from flap_controller.convert import chunk_to_trajectory, genes_to_msg, time_to_seconds
 from flap_controller.core.closed_loop import SpeedPI, WingbeatAverager
 from flap_controller.core.config import ControllerConfig, from_mapping
-from flap_controller.core.ramp import ramp_next
+from flap_controller.core.speed_plan import SpeedLoop, SpeedPlan
 from flap_controller.core.streaming import StreamPolicy, plan_chunk
 from flap_controller.core.switching import KinematicsSwitcher, SwitchState
 from flap_msgs.msg import FlightState, WingKinematics
@@ -44,7 +44,7 @@ LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
 
 
 class ControllerNode(Node):
-    """Thin ROS shell around ``KinematicsSwitcher``, ``plan_chunk`` and ``SpeedPI``."""
+    """Thin ROS shell around ``KinematicsSwitcher``, ``plan_chunk`` and ``SpeedPlan``."""
 
     def __init__(self) -> None:
         super().__init__('controller')
@@ -59,16 +59,16 @@ class ControllerNode(Node):
         self.model = load_gait_model(cfg.model_path)
         lo, hi = self.model.speed_domain_mps
         v0, _ = self.model.clamp_speed(cfg.initial_speed_mps)
-        self._desired: float | None = None
-        self._ramp_goal: float | None = None  # a ramp's goal while its steps are under way
-        self._model_speed = v0
         self._t_sim: float | None = None
         self.switcher = KinematicsSwitcher(self.model.kinematics(v0), cfg.zero_threshold_rad,
                                            cfg.min_hold_s)
         self.policy = StreamPolicy(cfg.refill_lead_s)
-        self.pi = SpeedPI(cfg.kp, cfg.ki, cfg.max_correction_mps, (lo, hi))
-        self.averager = WingbeatAverager()
-        self._last_cl_update: float | None = None
+        self.averager = WingbeatAverager()  # measured speed (closed_loop)
+        loop = SpeedLoop(SpeedPI(cfg.kp, cfg.ki, cfg.max_correction_mps, (lo, hi)),
+                         self.averager, cfg.closed_loop_wingbeats,
+                         cfg.closed_loop_deadband_mps) if cfg.closed_loop else None
+        self.plan = SpeedPlan(v0, self.model.edge_toward, cfg.ramp_step_mps, cfg.ramp_dwell_s,
+                              loop)
         self._last_warn: dict[str, float] = {}
         self.rejected = 0
 
@@ -120,9 +120,7 @@ class ControllerNode(Node):
         self.switcher = KinematicsSwitcher(self.switcher.target_genes, cfg.zero_threshold_rad,
                                            cfg.min_hold_s)
         self.policy = StreamPolicy(cfg.refill_lead_s)
-        self.averager.clear()
-        self.pi.reset()
-        self._last_cl_update = None
+        self.plan.restart()
         self._last_publish_t = -math.inf
 
     def _advance(self, t: float) -> None:
@@ -139,10 +137,7 @@ class ControllerNode(Node):
     def _on_timer(self) -> None:
         t = self.sim_time()
         self._advance(t)
-        if self._ramp_goal is not None:
-            self._ramp_step(t)
-        elif self.config.closed_loop:
-            self._closed_loop_step(t)
+        self._plan_step(t)
         # re-send every period while simulation time moves (a paused or waiting simulator
         # gets a keep-alive each second instead of a flood of identical chunks)
         since = time.monotonic() - self._last_publish_wall
@@ -180,7 +175,8 @@ class ControllerNode(Node):
         if not math.isfinite(v) or v < 0.0:
             self.rejected += 1
             self._warn('rejected', f'desired_speed {v!r} rejected (must be finite and >= 0 '
-                       f'm/s); keeping {self._model_speed:g} m/s ({self.rejected} rejected)')
+                       f'm/s); keeping {self.plan.model_speed_mps:g} m/s '
+                       f'({self.rejected} rejected)')
             return
         clamped, was_clamped = self.model.clamp_speed(v)
         if was_clamped:
@@ -188,11 +184,7 @@ class ControllerNode(Node):
                                   for p in self.model.pieces)
             self._warn('clamped', f'desired_speed {v:g} m/s outside the model domain '
                        f'{domain} m/s: clamped to {clamped:g} m/s')
-        if self._desired != clamped:
-            self.pi.reset()
-            self.averager.clear()
-        self._desired = clamped
-        self._ramp_toward(clamped)
+        self._command(self.plan.desire(clamped))
 
     def _command(self, speed_mps: float) -> None:
         # never change what was already sent: a lockstep/fast simulator may be anywhere up to
@@ -203,7 +195,6 @@ class ControllerNode(Node):
             times = self.switcher.switch_times()
             when = f' (hold {times[0]:.3f} -> {times[1]:.3f} s)' if times else ''
             self.get_logger().info(f'speed {speed_mps:g} m/s: {result}{when}')
-        self._model_speed = speed_mps
         self.speed_pub.publish(Float64(data=float(speed_mps)))
         if time.monotonic() - self._last_publish_wall >= 0.005:
             self._publish_chunk()
@@ -218,46 +209,19 @@ class ControllerNode(Node):
     def _on_odom(self, msg: Odometry) -> None:
         self.averager.add(time_to_seconds(msg.header.stamp), float(msg.twist.twist.linear.x))
 
-    def _ramp_toward(self, goal_mps: float) -> None:
-        """Command the first step toward ``goal_mps``: all of it, unless ramping or leaving
-        a piece of a piecewise model (then that piece's edge first, see ``core/ramp.py``)."""
-        step = ramp_next(self._model_speed, goal_mps, self.config.ramp_step_mps)
-        edge = self.model.edge_toward(self._model_speed, step)
-        if edge is not None and abs(edge - self._model_speed) > 1e-6:
-            step = edge
-        self._ramp_goal = None if step == goal_mps else goal_mps
-        self._command(step)
-
-    def _ramp_step(self, t: float) -> None:
-        """The next step toward the ramp's goal, once the last one has flown its dwell (the
-        closed loop waits until the goal is reached)."""
-        if self.switcher.state_at(t) is not SwitchState.FLYING:
+    def _plan_step(self, t: float) -> None:
+        """Command what the speed plan asks for now: a ramp's next step or a correction."""
+        flying = self.switcher.state_at(t) is SwitchState.FLYING
+        step = self.plan.tick(t, self.switcher.segments[-1].t_start_s if flying else None,
+                              float(self.switcher.active_genes(t)[1]) if flying else 0.0)
+        if step is None:
             return
-        if t - self.switcher.segments[-1].t_start_s < self.config.ramp_dwell_s:
-            return
-        assert self._ramp_goal is not None
-        self._ramp_toward(self._ramp_goal)
-
-    def _closed_loop_step(self, t: float) -> None:
-        if self._desired is None or self.switcher.state_at(t) is not SwitchState.FLYING:
-            return
-        period = float(self.switcher.active_genes(t)[1])
-        window = self.config.closed_loop_wingbeats * period
-        switch_end = self.switcher.segments[-1].t_start_s
-        if t - switch_end < window:
-            return
-        if self._last_cl_update is not None and t - self._last_cl_update < window:
-            return
-        measured = self.averager.mean(t, window)
-        if measured is None:
-            return
-        self._last_cl_update = t
-        v_model = self.pi.update(self._desired, measured, window)
-        if abs(v_model - self._model_speed) > self.config.closed_loop_deadband_mps:
+        if step.measured_mps is not None:
             self.get_logger().info(
-                f'closed loop: measured {measured:.3f} m/s, desired {self._desired:g}, model '
-                f'speed {self._model_speed:.3f} -> {v_model:.3f} m/s')
-            self._command(v_model)
+                f'closed loop: measured {step.measured_mps:.3f} m/s, desired '
+                f'{self.plan.desired_mps:g}, model speed {step.from_mps:.3f} -> '
+                f'{step.speed_mps:.3f} m/s')
+        self._command(step.speed_mps)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -17,7 +17,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping, MutableMapping, Sequence
 from pathlib import Path
 
 LOG = logging.getLogger(__name__)
@@ -56,6 +56,21 @@ def ros_environment(domain_id: int | None = None, log_dir: str | os.PathLike[str
         env['ROS_LOG_DIR'] = str(log_dir)
     env.setdefault('PYTHONUNBUFFERED', '1')
     return env
+
+
+#: The variables of ``ros_environment`` that decide how a participant discovers others.
+DISCOVERY_KEYS = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTRTPS_DEFAULT_PROFILES_FILE')
+
+
+def prepare_own_environment(environ: MutableMapping[str, str] | None = None) -> None:
+    """Before ``rclpy.init`` in a process that starts nodes: its own participant discovers like
+    them (loopback only, the fast-discovery profile; ``ros_environment``), unless the user set
+    these variables. ``environ`` defaults to ``os.environ``."""
+    environ = os.environ if environ is None else environ
+    defaults = ros_environment(0, base={})
+    for key in DISCOVERY_KEYS:
+        if key in defaults:
+            environ.setdefault(key, defaults[key])
 
 
 def executable(name: str) -> str:

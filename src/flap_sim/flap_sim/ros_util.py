@@ -17,10 +17,11 @@ only the first request of a client needs to be idempotent and repeatable.
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -112,54 +113,76 @@ def probe_action(submit: Callable[..., Future], client: Any, goal: Any, wait: Wa
                           attempt_s=result_attempt_s)
 
 
-def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None,
-             executor_factory: Callable[[], Executor] = SingleThreadedExecutor) -> int:
+@contextlib.contextmanager
+def stop_on_signals(stop: threading.Event, wake: Callable[[], None] | None = None
+                    ) -> Iterator[threading.Event]:
+    """While inside, SIGINT and SIGTERM set ``stop`` and call ``wake`` instead of raising.
+
+    The one interruption idiom of the flap processes: a spin loop checks the flag between
+    callbacks (``wake`` triggers a guard condition so that it does at once), and code that waits
+    outside a spin checks it in its wait loop. Nothing raises at an arbitrary point of the main
+    thread, so every ``finally`` runs in order; a second signal only sets the flag again. The
+    previous handlers are restored on leaving. Only the main thread can install handlers:
+    elsewhere nothing is installed and ``stop`` is only what the caller sets.
+    """
+    def on_signal(signum: int, frame: object) -> None:
+        stop.set()
+        if wake is not None:
+            wake()
+
+    previous: dict[int, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Init rclpy, build the node, spin until SIGINT/SIGTERM, clean up; return an exit code.
 
     A node whose constructor raises ``ValueError`` (invalid parameters) exits with code 2 after
-    logging the message, which names the parameter and its allowed range. ``executor_factory``
-    builds the executor (long work goes to a worker thread through ``in_worker``).
+    logging the message, which names the parameter and its allowed range. The node spins on a
+    SingleThreadedExecutor (long work goes to a worker thread through ``in_worker``).
 
     Signals are handled here, not by rclpy: its handler shuts the context down under the
     executor and then raises KeyboardInterrupt wherever the main thread happens to be, e.g.
     inside the recorder's bag writer or inside an rclpy call, and a bag interrupted there was
     left unclosed (CI: a flight bag with no messages). Here SIGINT/SIGTERM only set a flag and
-    wake the executor; the spin loop ends between callbacks, then the executor is shut down,
-    the node destroyed (the recorder closes its bag) and the context shut down, in that order.
-    A second signal during the cleanup is ignored.
+    wake the executor (``stop_on_signals``); the spin loop ends between callbacks, then the
+    executor is shut down, the node destroyed (the recorder closes its bag) and the context
+    shut down, in that order. A second signal during the cleanup is ignored.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
     wake: list[Any] = []
 
-    def on_signal(signum: int, frame: object) -> None:
-        stop.set()
+    def wake_up() -> None:
         for guard in wake:
             guard.trigger()
 
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     node: Node | None = None
     executor: Executor | None = None
     code = 0
-    try:
-        node = factory()  # a signal meanwhile is kept and honoured once it is built
-        executor = executor_factory()
-        executor.add_node(node)
-        wake.append(node.create_guard_condition(lambda: None))
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.5)
-    except ExternalShutdownException:
-        pass
-    except ValueError as err:
-        rclpy.logging.get_logger('flap').fatal(str(err))
-        code = 2
-    finally:
-        wake.clear()
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+    with stop_on_signals(threading.Event(), wake_up) as stop:
+        try:
+            node = factory()  # a signal meanwhile is kept and honoured once it is built
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            wake.append(node.create_guard_condition(lambda: None))
+            while not stop.is_set() and rclpy.ok():
+                executor.spin_once(timeout_sec=0.5)
+        except ExternalShutdownException:
+            pass
+        except ValueError as err:
+            rclpy.logging.get_logger('flap').fatal(str(err))
+            code = 2
+        finally:
+            wake.clear()
+            if executor is not None:
+                executor.shutdown()
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
     return code

@@ -12,7 +12,8 @@ false when several instances share a domain):
   since the last reset, until the next joint_command);
 * services ``reset`` (flap_msgs/ResetSimulation), ``pause`` (std_srvs/SetBool; the parameter
   ``pause_at_s`` makes the flight pause itself at a sim time), ``step``
-  (flap_msgs/StepSimulation, only while paused, ignores lockstep coverage);
+  (flap_msgs/StepSimulation, only while paused, ignores lockstep coverage; at most
+  ``MAX_STEP_SERVICE_STEPS`` steps a request, larger ones are refused naming ``steps``);
 * action ``evaluate`` (flap_msgs/EvaluateKinematics) via ``evaluate_batch`` in chunks.
 
 Timing (``mode``): ``realtime`` paces sim time at ``real_time_factor`` x wall time; ``fast``
@@ -20,7 +21,8 @@ steps as fast as possible in chunks; ``lockstep`` steps only while the received 
 the next step (always, when flying wing_kinematics). A guard trip (diverging flight) publishes
 FlightState INVALID with the reason; the node then stops advancing until ``reset``.
 The node spins in a SingleThreadedExecutor: the flight timer, commands, services and parameters
-never run at once (a timer tick lasts <= 50 ms of wall time, so a command waits at most that).
+never run at once (a timer tick lasts <= 50 ms of wall time and a step request a little more,
+so a command waits at most that).
 The evaluate action's batches run on a worker thread (the numba kernel releases the GIL) and are
 awaited from a coroutine, so an evaluation never stops the flight or the services. (rclpy's
 MultiThreadedExecutor is avoided on purpose: see ``flap_sim.ros_util``.)
@@ -28,11 +30,8 @@ MultiThreadedExecutor is avoided on purpose: see ``flap_sim.ros_util``.)
 
 from __future__ import annotations
 
-import functools
 import math
-import threading
 import time
-from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from typing import Any
@@ -83,22 +82,10 @@ from flap_sim.ros_util import in_worker, run_node
 TICK_WALL_BUDGET_S = 0.05
 STATE_DEPTH = 2000
 SERVICE_QOS = QoSProfile(depth=100)
-MAX_STEP_SERVICE_STEPS = 1_000_000
-
-
-def _locked(method: Callable[..., Any]) -> Callable[..., Any]:
-    """Run a callback holding the node's sim-state lock (a flight tick yields to it)."""
-    @functools.wraps(method)
-    def wrapper(self: SimNode, *args: Any) -> Any:
-        with self.demand_lock:
-            self.demand += 1
-        try:
-            with self.lock:
-                return method(self, *args)
-        finally:
-            with self.demand_lock:
-                self.demand -= 1
-    return wrapper
+#: Most steps one ``step`` request may ask for. A request runs in one callback, so this bounds
+#: how long the executor (flight, commands, services) is blocked: 1,000 steps with state
+#: publishing took 0.15-0.2 s on a busy 2-core machine.
+MAX_STEP_SERVICE_STEPS = 1_000
 
 
 def _descriptor(name: str) -> ParameterDescriptor:
@@ -118,9 +105,6 @@ class SimNode(Node):
 
     def __init__(self) -> None:
         super().__init__('sim')
-        self.lock = threading.RLock()  # sim state: flight timer vs. commands/services/params
-        self.demand_lock = threading.Lock()
-        self.demand = 0  # callbacks waiting for the lock: a flight tick ends early for them
         self.config = self._declare_parameters()
         self.add_on_set_parameters_callback(self._on_set_parameters)
         cfg = self.config
@@ -180,7 +164,6 @@ class SimNode(Node):
             cfg.max_joint_accel_rad_s2, cfg.max_command_age_s, cfg.max_command_horizon_s,
             cfg.max_trajectory_points)
 
-    @_locked
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         changes = {p.name: p.value for p in params if p.name in FIELD_NAMES}
         try:
@@ -214,12 +197,11 @@ class SimNode(Node):
 
     def timer_callback(self) -> None:
         """Advance the flight by as many steps as the timing mode allows now."""
-        with self.lock:
-            try:
-                self._tick()
-            except Exception:
-                if self.context.ok():
-                    raise  # else: shutting down (SIGINT) while publishing
+        try:
+            self._tick()
+        except Exception:
+            if self.context.ok():
+                raise  # else: shutting down (SIGINT) while publishing
 
     def _tick(self) -> None:
         cfg = self.config
@@ -265,21 +247,21 @@ class SimNode(Node):
         """Step up to ``n`` times (publishing on schedule); return the steps done."""
         cfg = self.config
         start = time.perf_counter()
-        if self.genes is None:
-            t = self.sim.t_s + cfg.dt_s * np.arange(n)
+        if self.genes is None:  # joints at every RK4 stage time: start, middle, end of a step
+            t = self.sim.t_s + 0.5 * cfg.dt_s * np.arange(2 * n + 1)
             q, qd, qdd = self.buffer.sample(t)
         done = 0
         for k in range(n):
             if self.sim.status == STATUS_INVALID:
                 break
             if self.genes is None:
-                self.sim.step(q[k], qd[k], qdd[k])
+                r = slice(2 * k, 2 * k + 3)
+                self.sim.step_staged(q[r], qd[r], qdd[r])
             else:
                 self.sim.step_kinematics(self.genes)
             done += 1
             self.publish()
-            if time.perf_counter() - start > wall_budget_s or (
-                    self.demand and math.isfinite(wall_budget_s)):
+            if time.perf_counter() - start > wall_budget_s:
                 break
         if self.genes is None:
             self.buffer.prune(self.sim.t_s)
@@ -320,7 +302,6 @@ class SimNode(Node):
         self.get_logger().warn(f'{what} rejected: {err}',
                                throttle_duration_sec=self.config.warn_throttle_s)
 
-    @_locked
     def joint_command_callback(self, msg: JointTrajectory) -> None:
         """Validate and splice a joint trajectory; switches to trajectory mode."""
         now = self.sim.t_s
@@ -341,15 +322,10 @@ class SimNode(Node):
         except ValueError as err:
             self._reject('wing_kinematics', err)
             return
-        self._set_genes(genes)
-
-    @_locked
-    def _set_genes(self, genes: np.ndarray) -> None:
         self.genes = genes
 
     # --- services ---------------------------------------------------------------------------
 
-    @_locked
     def reset_callback(self, request: ResetSimulation.Request, response: ResetSimulation.Response
                        ) -> ResetSimulation.Response:
         """Back to the initial condition at t = 0 (optionally another initial speed)."""
@@ -368,7 +344,6 @@ class SimNode(Node):
         response.message = f'reset at {speed:g} m/s'
         return response
 
-    @_locked
     def pause_callback(self, request: SetBool.Request, response: SetBool.Response
                        ) -> SetBool.Response:
         """Pause (true) or resume (false) the flight."""
@@ -378,7 +353,6 @@ class SimNode(Node):
         response.message = 'paused' if self.paused else 'running'
         return response
 
-    @_locked
     def step_callback(self, request: StepSimulation.Request, response: StepSimulation.Response
                       ) -> StepSimulation.Response:
         """Advance a paused flight by ``steps`` steps."""
@@ -386,7 +360,9 @@ class SimNode(Node):
             response.success, response.message = False, 'not paused: call pause first'
         elif request.steps > MAX_STEP_SERVICE_STEPS:
             response.success = False
-            response.message = f'steps={request.steps} outside [0, {MAX_STEP_SERVICE_STEPS}]'
+            response.message = (f'steps={request.steps} outside the allowed range [0, '
+                                f'{MAX_STEP_SERVICE_STEPS}]: step a longer stretch with several '
+                                'requests or with pause_at_s')
         elif self.sim.status == STATUS_INVALID:
             response.success = False
             response.message = f'flight invalid ({self.sim.snapshot().reason}): call reset'

@@ -37,8 +37,10 @@ from flap_sim import convert  # noqa: E402
 from flap_sim.core.batch import evaluate_batch  # noqa: E402
 from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER, joint_angles  # noqa: E402
 from flap_sim.core.protocol import EvaluationProtocol  # noqa: E402
+from flap_sim.core.sim_config import SimConfig  # noqa: E402
 from flap_sim.orchestrator import NodeProcess, ros_environment, wait_until  # noqa: E402
 from flap_sim.ros_util import probe_action, until_answered  # noqa: E402
+from flap_sim.sim_node import MAX_STEP_SERVICE_STEPS  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -284,19 +286,38 @@ def test_pause_at_stops_the_flight_exactly_there(lock):
     assert lock.reset().success
     bad = set_pause_at(-5.0)
     assert not bad.successful and 'pause_at_s' in bad.reason, bad.reason
-    assert set_pause_at(0.237).successful
+    assert set_pause_at(0.235).successful
     try:
         lock.states.clear()
         lock.cmd.publish(gait_trajectory(GAIT, 0.0, 0.5))
-        lock.wait_state_at(0.237)  # off the 10 ms state grid: published because it paused
+        lock.wait_state_at(0.235)  # off the 10 ms state grid: published because it paused
         time.sleep(0.3)
-        assert lock.latest_time() == pytest.approx(0.237)
+        assert lock.latest_time() == pytest.approx(0.235)
         step = lock.call(lock.step_client, StepSimulation.Request(steps=3))  # it is paused
-        assert step.success and step.sim_time == pytest.approx(0.240)
+        assert step.success and step.sim_time == pytest.approx(0.235 + 3 * SimConfig().dt_s)
         assert lock.call(lock.pause_client, SetBool.Request(data=False)).success
         lock.wait_state_at(0.5)  # resumed past the pause time, as far as commanded
     finally:
         assert set_pause_at(-1.0).successful
+        lock.call(lock.pause_client, SetBool.Request(data=False))
+
+
+def test_too_large_step_request_is_refused_and_the_node_goes_on(lock):
+    future = lock.params.get_parameters(['dt_s'])
+    assert wait_until(future.done, 20)
+    dt_s = future.result().values[0].double_value
+    assert lock.call(lock.pause_client, SetBool.Request(data=True), tries=3).success
+    try:
+        assert lock.reset().success
+        too_many = lock.call(lock.step_client,
+                             StepSimulation.Request(steps=MAX_STEP_SERVICE_STEPS + 1))
+        assert not too_many.success and too_many.sim_time == 0.0  # nothing stepped
+        assert (f'steps={MAX_STEP_SERVICE_STEPS + 1} outside the allowed range '
+                f'[0, {MAX_STEP_SERVICE_STEPS}]') in too_many.message, too_many.message
+        step = lock.call(lock.step_client, StepSimulation.Request(steps=3))  # still serving
+        assert step.success and step.sim_time == pytest.approx(3 * dt_s)
+        assert lock.proc.running()
+    finally:
         lock.call(lock.pause_client, SetBool.Request(data=False))
 
 
@@ -316,7 +337,7 @@ def test_reset_twenty_times(lock):
                 first = first or (state.pitch, state.vx)
                 assert (state.pitch, state.vx) == first
             step = lock.call(lock.step_client, StepSimulation.Request(steps=30))
-            assert step.success and step.sim_time == pytest.approx(0.03)
+            assert step.success and step.sim_time == pytest.approx(30 * SimConfig().dt_s)
     finally:
         lock.call(lock.pause_client, SetBool.Request(data=False))
 

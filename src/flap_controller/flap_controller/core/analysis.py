@@ -186,7 +186,7 @@ class StepRow:
 def step_rows(series: FlightSeries, window_s: float, band: float = 0.05,
               steps: Sequence[tuple[float, float]] | None = None) -> list[StepRow]:
     """Per-step steady error and settling time of a flight with in-flight speed changes."""
-    schedule = list(steps) if steps is not None else _dedupe(series.desired)
+    schedule = list(steps) if steps is not None else dedupe_commands(series.desired)
     if not schedule:
         raise ValueError('no desired_speed commands in the bag (pass the schedule)')
     avg = wingbeat_average(series)
@@ -214,7 +214,9 @@ def step_rows(series: FlightSeries, window_s: float, band: float = 0.05,
     return rows
 
 
-def _dedupe(desired: list[tuple[float, float]]) -> list[tuple[float, float]]:
+def dedupe_commands(desired: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """The commands that change the speed: each ``(t_s, speed_mps)`` whose speed differs from
+    the one before it (a repeated speed is not a new command)."""
     out: list[tuple[float, float]] = []
     for t, v in desired:
         if not out or out[-1][1] != v:

@@ -1,0 +1,383 @@
+"""One ``flap fly`` flight: the sim, controller and recorder processes driven from this process.
+
+A ``Flight`` starts the three nodes as separate processes in the flight's own ROS domain and
+drives them from a node of its own (its own rclpy context, so flights run side by side in
+threads), keeping the schedule in simulation time (see ``flap fly --help``). ``run_flights``
+runs several; SIGINT/SIGTERM set a flag (``flap_sim.ros_util.stop_on_signals``) that every
+flight's wait loop checks, so each stops its nodes before ``FlightsInterrupted`` is raised.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rcl_interfaces.srv import SetParameters
+from rclpy.client import Client
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64
+from std_srvs.srv import SetBool
+from trajectory_msgs.msg import JointTrajectory
+
+from flap_msgs.msg import FlightState
+from flap_msgs.srv import ResetSimulation
+from flap_sim.orchestrator import (
+    NodeProcess,
+    prepare_own_environment,
+    ros_environment,
+    wait_until,
+)
+from flap_sim.ros_util import stop_on_signals, until_answered
+
+LOG = logging.getLogger(__name__)
+
+RECORDED_TOPICS = ('/flight_state', '/odom', '/desired_speed', '/active_kinematics',
+                   '/model_speed')
+#: How long each start-up step and each service call may take, s.
+START_TIMEOUT_S = 30.0
+#: How long the controller may take to answer a command or to catch up at the end, s.
+ANSWER_TIMEOUT_S = 10.0
+#: Spun after a step so that the messages published meanwhile are delivered, s.
+SETTLE_S = 0.2
+LOG_TAIL_CHARS = 2000
+
+
+class FlightsInterrupted(Exception):
+    """SIGINT or SIGTERM stopped the flights (every node they started has been stopped)."""
+
+
+@dataclass
+class FlightSpec:
+    """One flight: what to fly and where to put it."""
+
+    name: str
+    out_dir: Path
+    model: Path
+    schedule: list[tuple[float, float]]
+    duration_s: float
+    mode: str = 'lockstep'
+    closed_loop: bool = False
+    domain_id: int = 1
+    initial_speed_mps: float = 11.0
+    wall_timeout_s: float = 600.0
+    split_period_s: float = 5.0
+    sim_params: list[str] = field(default_factory=list)
+    controller_params: list[str] = field(default_factory=list)
+    note: str = ''
+
+    @property
+    def bag(self) -> Path:
+        """Bag directory of the flight."""
+        return self.out_dir / 'bag'
+
+
+def node_params(pairs: Sequence[str]) -> list[str]:
+    """``NAME:=VALUE`` pairs as ``-p`` arguments (ValueError for a pair without ``:=``)."""
+    out: list[str] = []
+    for p in pairs:
+        if ':=' not in p:
+            raise ValueError(f'parameter {p!r} must be NAME:=VALUE')
+        out += ['-p', p]
+    return out
+
+
+def _stamp_s(stamp: Any) -> float:
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
+class Flight:
+    """One flight in progress: its three node processes and this process's node."""
+
+    def __init__(self, spec: FlightSpec, stop: threading.Event) -> None:
+        self.spec = spec
+        self.stop = stop
+        logs = spec.out_dir / 'logs'
+        env = ros_environment(spec.domain_id, logs / 'ros')
+        common = ['-p', 'use_sim_time:=true']
+        self.recorder = NodeProcess('recorder', [
+            '--ros-args', '-p', f'output:={spec.bag}', '-p',
+            'topics:=[' + ','.join(f"'{t}'" for t in RECORDED_TOPICS) + ']',
+            '-p', f'split_period_s:={spec.split_period_s}', *common], env=env,
+            log_path=logs / 'recorder.log')
+        self.sim = NodeProcess('sim', [
+            '--ros-args', '-p', f'mode:={spec.mode}', '-p',
+            f'initial_speed_mps:={spec.initial_speed_mps}', *node_params(spec.sim_params)],
+            env=env, log_path=logs / 'sim.log')
+        ctrl_args = ['-p', f'model_path:={spec.model}', '-p',
+                     f'initial_speed_mps:={spec.schedule[0][1]}', '-p',
+                     f'closed_loop:={str(spec.closed_loop).lower()}', *common]
+        if spec.mode == 'fast':
+            ctrl_args += ['-p', 'horizon_s:=1.0', '-p', 'refill_lead_s:=0.75']
+        self.controller = NodeProcess('controller', [
+            '--ros-args', *ctrl_args, *node_params(spec.controller_params)], env=env,
+            log_path=logs / 'controller.log')
+        self.t_sim_s = -1.0  # latest /clock
+        self.invalid_reason = ''  # the first non-OK flight state
+        self.answers = 0  # /model_speed messages: the controller answers each desired speed
+        self.chunks = 0  # /joint_command messages seen
+        self.chunk_t_s = -1.0  # latest chunk start (the controller's time)
+
+    # --- this process's node ----------------------------------------------------------------
+
+    def _open(self) -> None:
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=self.spec.domain_id)
+        node = rclpy.create_node(f'fly_{self.spec.name}'.replace('.', '_'), context=self.ctx)
+        self.node = node
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(node)
+        node.create_subscription(Clock, '/clock', self._on_clock, 10)
+        node.create_subscription(FlightState, '/flight_state', self._on_state, 10)
+        self.desired_pub = node.create_publisher(Float64, '/desired_speed', QoSProfile(
+            depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        node.create_subscription(Float64, '/model_speed', self._on_model_speed, QoSProfile(
+            depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self.reset_client = node.create_client(ResetSimulation, '/reset')
+        self.pause_client = node.create_client(SetBool, '/pause')
+        self.params_client = node.create_client(SetParameters, '/sim/set_parameters')
+
+    def _close(self) -> None:
+        for p in (self.controller, self.sim, self.recorder):
+            p.stop(timeout_s=10.0)
+        self.node.destroy_node()
+        self.executor.shutdown()
+        rclpy.try_shutdown(context=self.ctx)
+
+    def _on_clock(self, msg: Clock) -> None:
+        self.t_sim_s = _stamp_s(msg.clock)
+
+    def _on_state(self, msg: FlightState) -> None:
+        if int(msg.status) != FlightState.STATUS_OK and not self.invalid_reason:
+            self.invalid_reason = f'flight invalid at t={msg.header.stamp.sec}s: {msg.reason}'
+
+    def _on_model_speed(self, msg: Float64) -> None:
+        self.answers += 1
+
+    def _on_chunk(self, msg: JointTrajectory) -> None:
+        self.chunks += 1
+        self.chunk_t_s = max(self.chunk_t_s, _stamp_s(msg.header.stamp))
+
+    def spin_until(self, predicate: Callable[[], bool], timeout_s: float) -> bool:
+        """Spin until ``predicate()`` holds (True) or ``timeout_s`` passes (False); raises
+        RuntimeError('interrupted') once the stop flag is set."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self._check_stop()
+            self.executor.spin_once(timeout_sec=0.02)
+            if predicate():
+                return True
+        return False
+
+    def _check_stop(self) -> None:
+        if self.stop.is_set():
+            raise RuntimeError('interrupted')
+
+    def _recording(self, topics: Sequence[str]) -> bool:
+        """The recorder (asked by name: this node's own subscriptions do not count) has
+        subscribed to every one of ``topics``."""
+        return all(any(i.node_name == 'recorder'
+                       for i in self.node.get_subscriptions_info_by_topic(t)) for t in topics)
+
+    def _call(self, client: Client, request: Any, what: str) -> None:
+        # pause, reset and parameter sets are idempotent: a request whose response is lost
+        # (right after discovery, see flap_sim.ros_util) is sent again, every 5 s for up to 30 s
+        try:
+            response = until_answered(lambda: client.call_async(request), self.spin_until,
+                                      f'sim {what}', timeout_s=START_TIMEOUT_S, attempt_s=5.0,
+                                      forget=client.remove_pending_request)
+        except TimeoutError as err:
+            raise RuntimeError(str(err)) from None
+        ok, message = ((response.results[0].successful, response.results[0].reason)
+                       if isinstance(response, SetParameters.Response)
+                       else (response.success, response.message))
+        if not ok:
+            raise RuntimeError(f'sim {what} failed: {message}')
+
+    def _pause(self, paused: bool) -> None:
+        self._call(self.pause_client, SetBool.Request(data=paused),
+                   'pause' if paused else 'resume')
+
+    def _pause_at(self, t_s: float) -> None:
+        param = Parameter('pause_at_s', Parameter.Type.DOUBLE, float(t_s)).to_parameter_msg()
+        self._call(self.params_client, SetParameters.Request(parameters=[param]),
+                   f'pause_at_s {t_s:g}')
+
+    def _publish_desired(self, speed_mps: float) -> None:
+        self.desired_pub.publish(Float64(data=float(speed_mps)))
+
+    # --- the flight -------------------------------------------------------------------------
+
+    def run(self) -> Path:
+        """Fly and return the bag path (raises RuntimeError on failure)."""
+        self.spec.out_dir.mkdir(parents=True, exist_ok=True)
+        self._open()
+        try:
+            self._start_sim()
+            self._start_recorder()
+            self._start_controller()
+            steps = list(self.spec.schedule)
+            stops = self._first_command(steps)
+            self._fly(steps, stops)
+            self._finish()
+        finally:
+            self._close()
+        if not wait_until(lambda: (self.spec.bag / 'metadata.yaml').exists(), 5.0):
+            raise RuntimeError(f'no bag written at {self.spec.bag}')
+        return self.spec.bag
+
+    def _start_sim(self) -> None:
+        """The sim, paused at once and reset: the recorded flight starts at t = 0, level at the
+        initial speed (a realtime/fast sim runs uncommanded until paused)."""
+        sim = self.sim
+        sim.start()
+        clients = (self.reset_client, self.pause_client, self.params_client)
+        if not self.spin_until(lambda: all(c.service_is_ready() for c in clients)
+                               or not sim.running(), START_TIMEOUT_S) or not sim.running():
+            raise RuntimeError(f'sim did not start:\n{sim.log_text()[-LOG_TAIL_CHARS:]}')
+        # paused in every mode: a lockstep sim would otherwise fly the controller's initial
+        # gait, streamed as soon as it starts, and be seconds ahead before the first command
+        self._pause(True)
+        self._call(self.reset_client,
+                   ResetSimulation.Request(initial_speed=float(self.spec.initial_speed_mps)),
+                   'reset')
+
+    def _start_recorder(self) -> None:
+        """The recorder, subscribed to the sim's topics before anything moves."""
+        recorder = self.recorder
+        recorder.start()
+        if not self.spin_until(lambda: self._recording(('/flight_state', '/odom'))
+                               or not recorder.running(), START_TIMEOUT_S) or (
+                not recorder.running()):
+            raise RuntimeError(f'recorder did not start:\n'
+                               f'{recorder.log_text()[-LOG_TAIL_CHARS:]}')
+
+    def _start_controller(self) -> None:
+        """The controller (its first chunk at t = 0); the recorder finds the controller's
+        topics on its next discovery pass, which a lockstep flight (35x real time) would
+        otherwise outrun."""
+        controller, recorder = self.controller, self.recorder
+        controller.start()
+        if not self.spin_until(lambda: (self.desired_pub.get_subscription_count() >= 2
+                                        and self._recording(RECORDED_TOPICS))
+                               or not controller.running() or not recorder.running(),
+                               START_TIMEOUT_S) or not (controller.running()
+                                                        and recorder.running()):
+            who = recorder if not recorder.running() else controller  # both read desired_speed
+            raise RuntimeError(f'{who.name} not up:\n{who.log_text()[-LOG_TAIL_CHARS:]}')
+        self.spin_until(lambda: False, SETTLE_S)  # the publishers match the recorder's readers
+
+    def _first_command(self, steps: list[tuple[float, float]]) -> list[float]:
+        """Publish the first command to the paused sim, resume after the controller's first
+        chunk; return the times where the sim pauses itself (each later step, then the end)."""
+        self.t_sim_s = 0.0
+        duration_s = self.spec.duration_s
+        stops = sorted({t for t, _ in steps[1:] if 0.0 < t < duration_s} | {duration_s})
+        self._pause_at(stops[0])
+        self.node.create_subscription(JointTrajectory, '/joint_command', self._on_chunk, 10)
+        # the first command reaches the paused simulator at t = 0, so the chunk it triggers
+        # is flown from t = 0 and not from wherever a running sim would have got to
+        self._publish_desired(steps.pop(0)[1])
+        # resume once the controller's first chunk is out (it waits clock_wait_s)
+        if not self.spin_until(lambda: self.chunks > 0, START_TIMEOUT_S):
+            raise RuntimeError(f'no joint_command from the controller:\n'
+                               f'{self.controller.log_text()[-LOG_TAIL_CHARS:]}')
+        self.spin_until(lambda: False, SETTLE_S)  # delivered to the sim too
+        self._pause(False)
+        return stops
+
+    def _fly(self, steps: list[tuple[float, float]], stops: list[float]) -> None:
+        """Until the end: at each pause, the commands due, then on to the next pause."""
+        spec = self.spec
+        deadline = time.monotonic() + spec.wall_timeout_s
+        while self.t_sim_s < spec.duration_s - 1e-6:
+            self._check_stop()
+            self.executor.spin_once(timeout_sec=0.05)
+            if self.invalid_reason:
+                LOG.warning('flight %s: %s (stopped)', spec.name, self.invalid_reason)
+                spec.note = self.invalid_reason
+                break
+            if stops and self.t_sim_s >= stops[0] - 1e-6:  # paused there: command, go on
+                stops.pop(0)
+                self._command_due(steps)
+                if stops:
+                    self._pause_at(stops[0])
+                    self._pause(False)
+            for p in (self.recorder, self.sim, self.controller):
+                if not p.running():
+                    rc = p.process.returncode if p.process is not None else None
+                    raise RuntimeError(f'{p.name} exited early (rc {rc}):\n'
+                                       f'{p.log_text()[-LOG_TAIL_CHARS:]}')
+            if time.monotonic() > deadline:
+                raise RuntimeError(f'flight {spec.name}: wall timeout at sim time '
+                                   f'{self.t_sim_s:.2f} s of {spec.duration_s} s')
+
+    def _command_due(self, steps: list[tuple[float, float]]) -> None:
+        """Publish the commands due by now and wait for the controller's answers."""
+        before, sent = self.answers, 0
+        while steps and steps[0][0] <= self.t_sim_s + 1e-6:
+            self._publish_desired(steps.pop(0)[1])
+            sent += 1
+        if sent and not self.spin_until(lambda: self.answers >= before + sent,
+                                        ANSWER_TIMEOUT_S):
+            LOG.warning('flight %s: the controller did not answer the command at %.3f s '
+                        'within %g s', self.spec.name, self.t_sim_s, ANSWER_TIMEOUT_S)
+
+    def _finish(self) -> None:
+        """The controller may lag a lockstep or fast sim: pause the sim at the end, then let
+        the controller catch up, so that what it publishes up to then (a switch's gait report)
+        is recorded, and nothing is flown past the end meanwhile."""
+        spec = self.spec
+        self._pause(True)
+        if not self.invalid_reason and not self.spin_until(
+                lambda: self.chunk_t_s >= min(self.t_sim_s, spec.duration_s) - 0.05,
+                ANSWER_TIMEOUT_S):
+            LOG.warning('flight %s: the controller did not reach the end (%.2f s) within %g s',
+                        spec.name, self.chunk_t_s, ANSWER_TIMEOUT_S)
+        self.spin_until(lambda: False, SETTLE_S)  # the recorder receives the last messages
+        LOG.info('flight %s: reached sim time %.2f s', spec.name, self.t_sim_s)
+
+
+def run_flight(spec: FlightSpec, stop: threading.Event | None = None) -> Path:
+    """Fly ``spec`` with real nodes and return its bag path (raises RuntimeError on failure;
+    ``RuntimeError('interrupted')`` once ``stop`` is set)."""
+    prepare_own_environment()
+    return Flight(spec, stop if stop is not None else threading.Event()).run()
+
+
+def run_flights(specs: Sequence[FlightSpec], jobs: int,
+                fly: Callable[[FlightSpec, threading.Event], Path] = run_flight) -> list[Path]:
+    """Run ``fly(spec, stop)`` for every spec, ``jobs`` at a time; return the bags in order.
+
+    A flight's error is raised once the flights running beside it have ended (flights not yet
+    started are not started). SIGINT/SIGTERM set ``stop``: every flight stops its nodes, then
+    ``FlightsInterrupted`` is raised.
+    """
+    prepare_own_environment()  # here, before any thread of rclpy reads the environment
+    stop = threading.Event()
+    with stop_on_signals(stop), ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+        futures: list[Future[Path]] = [pool.submit(fly, spec, stop) for spec in specs]
+        try:
+            for future in futures:
+                while not (future.done() or stop.is_set()):
+                    wait([future], timeout=0.1)
+                if stop.is_set():
+                    break
+                future.result()
+        finally:
+            for future in futures:
+                future.cancel()
+        if stop.is_set():
+            wait(futures)  # every started flight stops its nodes
+            raise FlightsInterrupted('interrupted: every node of the flights has been stopped')
+        return [future.result() for future in futures]
