@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from flap_optimizer.core.backend import Backend
+from flap_optimizer.core.backend import Backend, BackendUnavailable
 from flap_optimizer.core.config import BACKENDS, EXPERIMENTS, ExperimentConfig, load_config
 from flap_optimizer.core.runner import RunSummary
 
@@ -26,6 +26,9 @@ def _add_backend_args(p: argparse.ArgumentParser) -> None:
     p.add_argument('--instances', type=int, help='sim instances / local threads (0 = cores)')
     p.add_argument('--instances-namespaces', metavar='NS,NS',
                    help='use already running sim instances, e.g. /sim0,/sim1')
+    p.add_argument('--server-wait', type=float, metavar='S',
+                   help='seconds a running instance may take to be found (default: config, '
+                        '10; evaluation.server_wait_s)')
 
 
 def register_optimize(subparsers: Any) -> None:
@@ -53,7 +56,8 @@ def register_resume(subparsers: Any) -> None:
 
 
 def _evaluation_overrides(args: argparse.Namespace) -> dict[str, Any]:
-    return {'evaluation__backend': args.backend, 'evaluation__instances': args.instances}
+    return {'evaluation__backend': args.backend, 'evaluation__instances': args.instances,
+            'evaluation__server_wait_s': args.server_wait}
 
 
 def _namespaces(args: argparse.Namespace) -> list[str] | None:
@@ -93,9 +97,13 @@ def execute(config: ExperimentConfig, out: Path, *, resume: bool,
     """Run (or resume) with the configured backend; print a summary per run.
 
     Ctrl-C (or SIGTERM) stops the run between generations' records: exit code 130 and the
-    command that resumes it."""
+    command that resumes it. A backend that cannot start (a sim instance not found): one line,
+    exit code 1."""
     try:
         summaries = _run_backend(config, out, resume, namespaces)
+    except BackendUnavailable as err:
+        print(f'flap: error: {err}', file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f'interrupted: every finished generation is checkpointed; continue with: '
               f'flap resume {out}', file=sys.stderr)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import array
+import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -16,6 +18,7 @@ from flap_sim.core.protocol import (
     STATUS_INVALID,
     STATUS_NOT_LEVEL,
     STATUS_OK,
+    STATUSES,
     EvaluationProtocol,
     EvaluationResult,
 )
@@ -26,6 +29,16 @@ assert len(MSG_FIELDS) == len(GENE_NAMES)
 
 _STATUS_FROM_MSG = {ResultMsg.STATUS_OK: STATUS_OK, ResultMsg.STATUS_NOT_LEVEL: STATUS_NOT_LEVEL,
                     ResultMsg.STATUS_INVALID: STATUS_INVALID}
+assert set(_STATUS_FROM_MSG.values()) == set(STATUSES)
+
+#: EvaluationResult message fields that must hold finite numbers.
+RESULT_FLOATS: tuple[str, ...] = ('speed', 'power', 'net_power', 'altitude_change',
+                                  'altitude_band', 'window', 'violation', 'sim_time',
+                                  'wall_time')
+
+
+class BadAnswer(ValueError):
+    """A sim instance's answer that does not fit the goal it was sent (a failed instance)."""
 
 
 def genes_to_msgs(genes: np.ndarray) -> list[WingKinematicsMsg]:
@@ -52,15 +65,40 @@ def protocol_to_msg(protocol: EvaluationProtocol) -> ProtocolMsg:
                        altitude_band=float(protocol.altitude_band_m))
 
 
-def result_from_msg(msg: ResultMsg) -> EvaluationResult:
-    """EvaluationResult message -> core result (unknown status -> invalid)."""
-    status = _STATUS_FROM_MSG.get(msg.status, STATUS_INVALID)
-    reason = msg.reason if msg.status in _STATUS_FROM_MSG else f'unknown status {msg.status}'
+def result_from_msg(msg: ResultMsg, index: int = 0) -> EvaluationResult:
+    """EvaluationResult message -> core result, checked: every float finite, a known status,
+    ``violation`` >= 0 and zero exactly when the status is ok (as the engine guarantees).
+
+    Raises ``BadAnswer`` naming the result ``index`` and the field otherwise.
+    """
+    for name in RESULT_FLOATS:
+        value = getattr(msg, name)
+        if not math.isfinite(value):
+            raise BadAnswer(f'result {index}: {name} is {value!r}, not a finite number')
+    if msg.status not in _STATUS_FROM_MSG:
+        known = ', '.join(f'{k} ({v})' for k, v in _STATUS_FROM_MSG.items())
+        raise BadAnswer(f'result {index}: status {msg.status} is not one of {known}')
+    status = _STATUS_FROM_MSG[msg.status]
+    if msg.violation < 0.0 or (msg.violation == 0.0) != (status == STATUS_OK):
+        raise BadAnswer(f'result {index}: violation {msg.violation!r} with status {status!r} '
+                        f'(must be 0 for ok, > 0 otherwise)')
     return EvaluationResult(
         speed_mps=float(msg.speed), power_w=float(msg.power), net_power_w=float(msg.net_power),
         altitude_change_m=float(msg.altitude_change), altitude_band_m=float(msg.altitude_band),
         window_s=float(msg.window), violation=float(msg.violation), status=status,
-        reason=reason, sim_time_s=float(msg.sim_time), wall_time_s=float(msg.wall_time))
+        reason=str(msg.reason), sim_time_s=float(msg.sim_time),
+        wall_time_s=float(msg.wall_time))
+
+
+def results_from_msgs(msgs: Sequence[ResultMsg], individuals: int) -> list[EvaluationResult]:
+    """The checked results of a goal of ``individuals`` gaits (one per gait, in goal order).
+
+    The result message carries no ids: the count and the order are what ties an answer to its
+    goal. Raises ``BadAnswer`` (nothing is returned) if the count or any result is wrong.
+    """
+    if len(msgs) != individuals:
+        raise BadAnswer(f'{len(msgs)} results for {individuals} individuals')
+    return [result_from_msg(msg, j) for j, msg in enumerate(msgs)]
 
 
 def generation_to_msg(record: dict[str, Any]) -> Generation:

@@ -4,7 +4,7 @@ Parameters: ``config_file`` (experiment spec YAML; required unless ``resume``), 
 (required), ``resume`` (continue ``out_dir`` with its saved spec), ``instances`` (sim instances
 to start, 0 = one per core), ``instances_namespaces`` (use running instances instead, e.g.
 ``['/sim0', '/sim1']``), and overrides ``population``, ``generations``, ``runs``,
-``master_seed`` (0 = keep the spec's). Publishes flap_msgs/Generation on
+``master_seed``, ``server_wait_s`` (0 = keep the spec's). Publishes flap_msgs/Generation on
 /optimizer/generation. Exits when every run is done (or on SIGINT, after the last
 checkpointed generation; resume continues from there).
 """
@@ -19,6 +19,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from flap_optimizer.core.backend import BackendUnavailable
 from flap_optimizer.core.config import ExperimentConfig, load_config
 from flap_optimizer.core.experiment import read_spec
 from flap_optimizer.ros_backend import init_interruptible, prepare_ros_environment, run_session
@@ -36,6 +37,7 @@ class OptimizerNode(Node):
         self.declare_parameter('instances_namespaces', [''])
         for name in ('population', 'generations', 'runs', 'master_seed'):
             self.declare_parameter(name, 0)
+        self.declare_parameter('server_wait_s', 0.0)
         out = str(self.get_parameter('out_dir').value)
         if not out:
             raise ValueError('parameter out_dir is required')
@@ -46,8 +48,10 @@ class OptimizerNode(Node):
         self.config = self._config()
 
     def _config(self) -> ExperimentConfig:
+        wait_s = float(self.get_parameter('server_wait_s').value)
         overrides = {'evaluation__backend': 'ros',
-                     'evaluation__instances': int(self.get_parameter('instances').value)}
+                     'evaluation__instances': int(self.get_parameter('instances').value),
+                     'evaluation__server_wait_s': wait_s if wait_s != 0.0 else None}
         if self.resume:
             return read_spec(self.out_dir).with_overrides(**overrides)
         path = str(self.get_parameter('config_file').value)
@@ -63,12 +67,18 @@ class OptimizerNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run the optimizer node until its runs are done."""
-    prepare_ros_environment()
+    try:
+        note = prepare_ros_environment()
+    except ValueError as err:
+        print(f'optimizer: {err}', file=sys.stderr)
+        return 2
     init_interruptible(list(args) if args is not None else None)
     node: OptimizerNode | None = None
     code = 0
     try:
         node = OptimizerNode()
+        if note:
+            node.get_logger().info(note)
         summaries = run_session(node, node.config, node.out_dir, resume=node.resume,
                                 namespaces=node.namespaces)
         for s in summaries:
@@ -83,6 +93,9 @@ def main(args: Sequence[str] | None = None) -> int:
     except ValueError as err:
         rclpy.logging.get_logger('optimizer').fatal(str(err))
         code = 2
+    except BackendUnavailable as err:
+        rclpy.logging.get_logger('optimizer').fatal(str(err))
+        code = 1
     finally:
         if node is not None:
             node.destroy_node()

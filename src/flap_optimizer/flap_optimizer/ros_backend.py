@@ -1,12 +1,14 @@
 """The ``ros`` backend: EvaluateKinematics goals load-balanced over N headless sim instances.
 
 A generation is split into chunks; each idle instance gets the next chunk. A chunk whose
-instance dies (its process exits, its action server disappears), rejects the goal, aborts, or
-exceeds the per-goal timeout is put back at the head of the queue for another instance; the
-failed instance is retired for the rest of the session. Results are stored by index, so each
-individual is evaluated into the archive exactly once, with the instance that produced it.
-Instances are started by the optimizer (``flap_sim.orchestrator.NodeProcess``, namespaces
-``/flap_<pid>/sim<i>``) or are already running (``namespaces``).
+instance dies (its process exits, its action server disappears), rejects the goal, aborts,
+exceeds the per-goal timeout, or answers with results that do not fit the goal (a count other
+than the goal's, a non-finite number, an unknown status: ``convert.results_from_msgs``) is put
+back at the head of the queue for another instance; the failed instance is retired for the rest
+of the session. Results are stored by index, so each individual is evaluated into the archive
+exactly once, with the instance that produced it. Instances are started by the optimizer
+(``flap_sim.orchestrator.NodeProcess``, namespaces ``/flap_<pid>/sim<i>``) or are already
+running (``namespaces``).
 """
 
 from __future__ import annotations
@@ -30,21 +32,26 @@ from rclpy.node import Node
 from flap_msgs.action import EvaluateKinematics
 from flap_msgs.msg import Generation
 from flap_optimizer.convert import (
+    BadAnswer,
     generation_to_msg,
     genes_to_msgs,
     protocol_to_msg,
-    result_from_msg,
+    results_from_msgs,
 )
-from flap_optimizer.core.backend import Evaluated, cpu_count
+from flap_optimizer.core.backend import BackendUnavailable, Evaluated, cpu_count
 from flap_optimizer.core.config import ExperimentConfig
 from flap_optimizer.core.runner import RunSummary
-from flap_sim.core.protocol import EvaluationProtocol, EvaluationResult
+from flap_sim.core.protocol import EvaluationProtocol
 from flap_sim.orchestrator import NodeProcess, ros_environment, wait_until
 from flap_sim.ros_util import call_in_executor, probe_action
 
 LOG = logging.getLogger(__name__)
 #: How long an in-flight instance's action server may be missing before its goal fails.
 SERVER_GONE_S = 3.0
+#: The ROS domain of this project's commands when ROS_DOMAIN_ID is unset (docs/design.md).
+DEFAULT_DOMAIN_ID = 42
+#: The discovery range of this project's commands unless the user set one.
+DEFAULT_DISCOVERY_RANGE = 'LOCALHOST'
 
 
 @dataclass
@@ -79,7 +86,8 @@ class RosBackend:
     def __init__(self, node: Node, executor: Any, namespaces: list[str] | None = None,
                  instances: int = 0,
                  chunk_size: int = 0, goal_timeout_s: float = 600.0, retries: int = 3,
-                 log_dir: Path | None = None, start_timeout_s: float = 120.0) -> None:
+                 log_dir: Path | None = None, start_timeout_s: float = 120.0,
+                 server_wait_s: float = 10.0) -> None:
         self.node = node
         self.executor = executor
         self.chunk_size = chunk_size
@@ -87,6 +95,8 @@ class RosBackend:
         self.retries = retries
         self.instances: list[Instance] = []
         managed = namespaces is None
+        # the instances join this node's domain, whatever set it
+        env = instance_environment(node.context.get_domain_id())
         if namespaces is None:
             n = instances or cpu_count()
             namespaces = [f'/flap_{os.getpid()}/sim{i}' for i in range(n)]
@@ -99,20 +109,22 @@ class RosBackend:
                 proc = NodeProcess('sim', ['--ros-args', '-r', f'__ns:={ns}',
                                            '-p', 'publish_state:=false',
                                            '-p', 'evaluation_threads:=1'],
-                                   env=ros_environment(domain_id()), log_path=log_path).start()
+                                   env=env, log_path=log_path).start()
             self.instances.append(Instance(ns, client, proc))
-        self._wait_ready(start_timeout_s)
+        self._wait_ready(start_timeout_s, server_wait_s)
 
-    def _wait_ready(self, timeout_s: float) -> None:
-        deadline = time.monotonic() + timeout_s
+    def _wait_ready(self, start_timeout_s: float, server_wait_s: float) -> None:
+        """Wait for every evaluate action server: an instance this backend started may take
+        ``start_timeout_s`` (process start-up), one already running ``server_wait_s``."""
+        start = time.monotonic()
         for inst in self.instances:
+            wait_s = start_timeout_s if inst.process is not None else server_wait_s
             while not inst.client.server_is_ready():
                 if inst.process is not None and not inst.process.running():
                     raise RuntimeError(f'sim instance {inst.namespace} exited at start-up:\n'
                                        f'{inst.process.log_text()[-2000:]}')
-                if time.monotonic() > deadline:
-                    raise RuntimeError(f'sim instance {inst.namespace} has no evaluate action '
-                                       f'server after {timeout_s:.0f} s')
+                if time.monotonic() - start > wait_s:
+                    raise BackendUnavailable(self._not_found(inst, wait_s))
                 inst.client.wait_for_server(timeout_sec=0.2)
         # one empty goal per instance, sent until answered: a response the server sends before
         # it has matched this client is lost (flap_sim.ros_util), and a lost goal response
@@ -124,6 +136,19 @@ class RosBackend:
                          f'sim instance {inst.namespace}', timeout_s=self.goal_timeout_s)
         LOG.info('%d sim instances ready: %s', len(self.instances),
                  ', '.join(i.namespace for i in self.instances))
+
+    def _not_found(self, inst: Instance, wait_s: float) -> str:
+        """One line: which instance was not found, and what to check."""
+        ns = inst.namespace.rstrip('/')
+        here = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') or 'unset (ROS default SUBNET)'
+        how = ('started by this run' if inst.process is not None
+               else 'given by --instances-namespaces')
+        return (f'sim instance {ns} ({how}): no action server {ns}/evaluate found within '
+                f'{wait_s:g} s; check that a sim runs under namespace {ns} on ROS domain '
+                f'{self.node.context.get_domain_id()} (ROS_DOMAIN_ID) with a discovery range '
+                f'that reaches this process (ROS_AUTOMATIC_DISCOVERY_RANGE here: {here}; SUBNET '
+                f'on both sides for another machine), or raise evaluation.server_wait_s '
+                f'(--server-wait)')
 
     def _in_executor(self, fn: Any, *args: Any) -> Any:
         """``fn(*args)`` run on the executor thread (rclpy's ActionClient is not thread-safe)."""
@@ -216,11 +241,11 @@ class RosBackend:
         if response is None or response.status != GoalStatus.STATUS_SUCCEEDED:
             status = None if response is None else response.status
             return f'goal ended with status {status}'
-        msgs = list(response.result.results)
-        if len(msgs) != len(chunk):
-            return f'{len(msgs)} results for {len(chunk)} individuals'
-        for j, msg in enumerate(msgs):
-            result: EvaluationResult = result_from_msg(msg)
+        try:  # checked whole before any is stored: a bad answer stores nothing
+            checked = results_from_msgs(list(response.result.results), len(chunk))
+        except BadAnswer as err:
+            return f'bad answer: {err}'
+        for j, result in enumerate(checked):
             results[int(chunk[j])] = Evaluated(result, inst.label)
         return ''
 
@@ -247,17 +272,49 @@ class RosBackend:
 
 
 def domain_id() -> int:
-    """This process's ROS domain (the instances it starts join it)."""
-    return int(os.environ.get('ROS_DOMAIN_ID') or 0)
+    """This process's ROS domain: ``ROS_DOMAIN_ID``, or ``DEFAULT_DOMAIN_ID`` where it is unset
+    or empty (never a silent 0); ``ValueError`` naming the variable and its range otherwise."""
+    text = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    if not text:
+        return DEFAULT_DOMAIN_ID
+    try:
+        value = int(text)
+    except ValueError:
+        raise ValueError(f'ROS_DOMAIN_ID={text!r} is not an integer in [0, 101]') from None
+    if not 0 <= value <= 101:
+        raise ValueError(f'ROS_DOMAIN_ID={value} outside the allowed range [0, 101]')
+    return value
 
 
-def prepare_ros_environment() -> None:
-    """Before ``rclpy.init``: loopback discovery and the fast-discovery profile by default,
-    so that this process and the sim instances it starts (same settings) find each other."""
-    env = ros_environment(domain_id())
+def instance_environment(domain: int) -> dict[str, str]:
+    """The environment of a sim instance the optimizer starts: ``domain``, the fast-discovery
+    profile, and LOCALHOST discovery unless the user set a range."""
+    env = ros_environment(domain)
+    if not env.get('ROS_AUTOMATIC_DISCOVERY_RANGE'):
+        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = DEFAULT_DISCOVERY_RANGE
+    return env
+
+
+def prepare_ros_environment() -> str | None:
+    """Before ``rclpy.init`` of the optimizer's own participant: the settings its sim instances
+    get (``instance_environment``), so that they find each other.
+
+    Sets ``ROS_DOMAIN_ID`` where it is unset (``DEFAULT_DOMAIN_ID``) and returns the line that
+    says so (also logged at INFO); sets LOCALHOST discovery and the fast-discovery profile where
+    the user set none. ``ValueError`` for a malformed ``ROS_DOMAIN_ID``.
+    """
+    domain = domain_id()
+    env = instance_environment(domain)
     for key in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTRTPS_DEFAULT_PROFILES_FILE'):
-        if key in env:
-            os.environ.setdefault(key, env[key])
+        if key in env and not os.environ.get(key):
+            os.environ[key] = env[key]
+    if os.environ.get('ROS_DOMAIN_ID', '').strip():
+        return None
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    note = (f'ROS_DOMAIN_ID is unset: using ROS domain {domain} for the optimizer and its sim '
+            f'instances (export ROS_DOMAIN_ID to choose; hand-started instances need the same)')
+    LOG.info('%s', note)
+    return note
 
 
 def _send_goal(client: ActionClient, goal: Any) -> Any:
@@ -316,7 +373,8 @@ def run_session(node: Node, config: ExperimentConfig, out: Path, *, resume: bool
     try:
         ev = config.evaluation
         backend = RosBackend(node, session.executor, namespaces, ev.instances, ev.chunk_size,
-                             ev.goal_timeout_s, ev.retries, log_dir=Path(out) / '.logs')
+                             ev.goal_timeout_s, ev.retries, log_dir=Path(out) / '.logs',
+                             server_wait_s=ev.server_wait_s)
         return run_all(config, out, backend, resume=resume, on_generation=session.publish,
                        should_stop=lambda: not rclpy.ok(), bag_writer=write_generation_bag)
     finally:

@@ -167,12 +167,15 @@ def test_optimizer_executable_publishes_generations_and_writes_the_run(tmp_path)
             executor.spin_once(timeout_sec=0.05)
         for _ in range(20):  # messages still in flight when it exited
             executor.spin_once(timeout_sec=0.01)
-        rc = optimizer.stop(timeout_s=10)
+        # the code it exited with by itself; None if it still runs (stop() would answer for
+        # it: the code of its SIGINT handling)
+        rc = optimizer.process.poll() if optimizer.process is not None else None
     finally:
         optimizer.stop(timeout_s=10)
         node.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown(context=ctx)
+    assert rc is not None, 'the optimizer did not exit by itself within 180 s'
     assert rc == 0, optimizer.log_text()[-3000:]
     assert [m.generation for m in seen] == [1, 2, 3], optimizer.log_text()[-3000:]
     assert all(len(m.genes) == 12 * 8 for m in seen)

@@ -15,7 +15,8 @@ from flap_optimizer.core.hypervolume import hypervolume_2d
 from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER, GENE_NAMES
 
 TINY = {'algorithm': {'population': 12, 'generations': 4, 'initial_population': 'seeded'},
-        'protocol': {'duration_s': 3.0, 'window_s': 1.0},
+        # a 2 m band: 3 s flights that are not yet trimmed still give both experiments a front
+        'protocol': {'duration_s': 3.0, 'window_s': 1.0, 'altitude_band_m': 2.0},
         'runs': {'experiments': ['max_speed', 'min_speed'], 'runs': 1, 'master_seed': 7},
         'evaluation': {'backend': 'local', 'threads': 2}}
 
@@ -55,8 +56,8 @@ def test_front_is_feasible_non_dominated_and_in_box(tiny_run):
         genes = np.array([[float(v) for v in front[n]] for n in GENE_NAMES]).T
         speed = np.array(front['speed_mps'], dtype=float)
         power = np.array(front['power_w'], dtype=float)
-        if genes.size == 0:
-            continue
+        # an empty front would pass every check below
+        assert genes.shape == (len(speed), 8) and len(speed) > 0, exp
         assert np.all(genes >= DESIGN_LOWER - 1e-12) and np.all(genes <= DESIGN_UPPER + 1e-12)
         f = np.column_stack([sign * speed, power])
         for i in range(len(f)):

@@ -20,6 +20,11 @@ class Evaluated:
     instance: str
 
 
+class BackendUnavailable(RuntimeError):
+    """A backend that cannot start (e.g. a sim instance that is not found); the message is one
+    line for the user, naming what to check."""
+
+
 class Backend(Protocol):
     """Evaluates a batch of gaits; results in input order, each individual exactly once."""
 

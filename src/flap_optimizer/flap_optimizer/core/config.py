@@ -99,7 +99,9 @@ class RunsConfig:
 @dataclass(frozen=True)
 class EvaluationConfig:
     """How batches are evaluated. ``instances``/``threads`` 0 = one per CPU core; ``chunk_size``
-    0 = automatic (one chunk per instance, in whole blocks of the engine's 16 lanes)."""
+    0 = automatic (one chunk per instance, in whole blocks of the engine's 16 lanes);
+    ``server_wait_s``: how long an already running instance (``--instances-namespaces``) may
+    take to be discovered before the run stops with a one-line error."""
 
     backend: str = 'ros'
     instances: int = 0
@@ -107,6 +109,7 @@ class EvaluationConfig:
     chunk_size: int = 0
     goal_timeout_s: float = 600.0
     retries: int = 3
+    server_wait_s: float = 10.0
 
     def __post_init__(self) -> None:
         """Validate; errors name the field and its allowed range."""
@@ -116,6 +119,7 @@ class EvaluationConfig:
         _check_int('evaluation.chunk_size', self.chunk_size, 0, 100_000)
         _check_range('evaluation.goal_timeout_s', self.goal_timeout_s, 1.0, 86_400.0)
         _check_int('evaluation.retries', self.retries, 0, 100)
+        _check_range('evaluation.server_wait_s', self.server_wait_s, 0.1, 3600.0)
 
 
 @dataclass(frozen=True)
