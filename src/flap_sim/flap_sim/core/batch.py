@@ -26,10 +26,11 @@ from flap_sim.core.evaluation import (
     result_from_raw,
     window_steps,
 )
+from flap_sim.core.kernel_layout import C_IT, N_TRAJ, model_arrays
 from flap_sim.core.lanes import LANES, fly_lanes
 from flap_sim.core.protocol import EvaluationProtocol, EvaluationResult
 from flap_sim.core.reference import DEFAULT_PROTOCOL
-from flap_sim.core.scalar_kernel import C_IT, N_TRAJ, fly_batch_scalar, model_arrays
+from flap_sim.core.scalar_kernel import fly_batch_scalar
 from flap_sim.core.simulator import initial_alpha_rad
 
 KERNELS = ('lanes', 'scalar')

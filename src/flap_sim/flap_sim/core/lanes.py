@@ -44,7 +44,7 @@ from flap_sim.core.evaluation import (
     RAW_Z_WS,
     REASON_NONE,
 )
-from flap_sim.core.scalar_kernel import (
+from flap_sim.core.kernel_layout import (
     C_A,
     C_A0,
     C_AT,
@@ -111,8 +111,8 @@ from flap_sim.core.scalar_kernel import (
     P_NZ,
     P_QD,
     P_SIZE,
-    _guard,
 )
+from flap_sim.core.scalar_kernel import _guard
 from flap_sim.core.vecmath import (
     PREFER_512_BIT,  # noqa: F401  (re-exported)
     fetch_add,
@@ -300,32 +300,43 @@ def _coefficients_f32(alpha, sin_alpha, cos_alpha, a, a0, cd0, ki, stall, inv_sc
     return (cl_lin + sigma * (cl_plate - cl_lin), cd_lin + sigma * (cd_plate - cd_lin))
 
 
-@numba.njit(cache=True, inline='always', error_model='numpy')
-def _strips(W, k, j0, j1, half_rho_c, cst, st_s, st_w, single, S):  # noqa: ANN001, ANN202
-    """Strip forces of strips j0..j1 (all on panel ``k``) summed into the panel sums.
+@numba.njit(cache=True, error_model='numpy')
+def _strips(W, n_in, half_rho_c, cst, st_s, st_w, single, S, D):  # noqa: ANN001, ANN202
+    """Strip forces of both panels (strips 0..n_in on the inner one) into the panel sums.
 
-    ``single``: the per-strip arithmetic in float32 (twice the lanes per SIMD register), with
-    the float32 scratch ``S``; the state stays float64.
+    ``single``: the per-strip arithmetic in float32 (twice the lanes per SIMD register), in the
+    float32 scratch ``S``; else float64 in the scratch ``D`` (both (8, L)); the state stays
+    float64. Compiled once and called (not inlined): the kernel holds one copy of each loop,
+    which halves its compile time.
     """
+    ns = st_s.size
     if single:
-        _strips_f32(W, k, j0, j1, half_rho_c, cst, st_s, st_w, S)
+        _strips_f32(W, 0, 0, n_in, half_rho_c, cst, st_s, st_w, S)
+        _strips_f32(W, 1, n_in, ns, half_rho_c, cst, st_s, st_w, S)
     else:
-        _strips_f64(W, k, j0, j1, half_rho_c, cst, st_s, st_w)
+        _strips_f64(W, 0, 0, n_in, half_rho_c, cst, st_s, st_w, D)
+        _strips_f64(W, 1, n_in, ns, half_rho_c, cst, st_s, st_w, D)
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
-def _strips_f64(W, k, j0, j1, half_rho_c, cst, st_s, st_w):  # noqa: ANN001, ANN202
-    """``_strips`` in float64."""
+def _strips_f64(W, k, j0, j1, half_rho_c, cst, st_s, st_w, D):  # noqa: ANN001, ANN202
+    """``_strips`` in float64: the panel's coefficients in rows 4..7 of ``D``, its sums (from
+    zero, strip by strip, as a W row would hold them) in rows 0..3, written to W at the end."""
     a, a0, cd0, ki = cst[C_A], cst[C_A0], cst[C_CD0], cst[C_KI]
     stall, inv_scale = cst[C_STALL], 1.0 / cst[C_SCALE]
     rp = (R_PAN + 4 * k) * L
     rs = (R_SUM + 4 * k) * L
+    ac, pan = D[:4], D[4:]
+    for ln in range(L):
+        for m in range(4):
+            pan[m, ln] = W[rp + m * L + ln]
+            ac[m, ln] = 0.0
     for j in range(j0, j1):
         s = st_s[j]
         hw = half_rho_c * st_w[j]
         for ln in range(L):
-            wc = W[rp + ln] + s * W[rp + L + ln]
-            wn = W[rp + 2 * L + ln] + s * W[rp + 3 * L + ln]
+            wc = pan[0, ln] + s * pan[1, ln]
+            wn = pan[2, ln] + s * pan[3, ln]
             vv = math.sqrt(wc * wc + wn * wn)
             ok = vv > 0.0
             inv = 1.0 / (vv if ok else 1.0)
@@ -334,10 +345,13 @@ def _strips_f64(W, k, j0, j1, half_rho_c, cst, st_s, st_w):  # noqa: ANN001, ANN
             h = hw * vv
             f_c = h * (cl * wn + cd * wc) if ok else 0.0
             f_n = h * (-cl * wc + cd * wn) if ok else 0.0
-            W[rs + ln] += f_c
-            W[rs + L + ln] += f_n
-            W[rs + 2 * L + ln] += s * f_c
-            W[rs + 3 * L + ln] += s * f_n
+            ac[0, ln] += f_c
+            ac[1, ln] += f_n
+            ac[2, ln] += s * f_c
+            ac[3, ln] += s * f_n
+    for ln in range(L):
+        for m in range(4):
+            W[rs + m * L + ln] = ac[m, ln]
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
@@ -466,11 +480,10 @@ def _stage_post(W, ry, kb, rdy, cst, cit, sit):  # noqa: ANN001, ANN202
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
-def _derivs(W, ry, kb, rdy, cst, st_s, st_w, n_in, cit, sit, single, S):  # noqa: ANN001, ANN202, E501
+def _derivs(W, ry, kb, rdy, cst, st_s, st_w, n_in, cit, sit, single, S, D):  # noqa: ANN001, ANN202, E501
     """State derivative of rows ry.. into rows rdy..; body accelerations into R_ACC."""
     rho = cst[C_RHO]
     half_rho_c = 0.5 * rho * cst[C_CHORD]
-    ns = st_s.size
     for ln in range(L):
         theta, vxw, vzw, thd = W[(ry + 2) * L + ln], W[(ry + 3) * L + ln], \
             W[(ry + 4) * L + ln], W[(ry + 5) * L + ln]
@@ -480,8 +493,7 @@ def _derivs(W, ry, kb, rdy, cst, st_s, st_w, n_in, cit, sit, single, S):  # noqa
         W[R_U * L + ln], W[R_W * L + ln], W[R_CTH * L + ln], W[R_STH * L + ln] = u, w, cth, sth
         _panel_air(W, kb, 0, ln, u, w, thd)
         _panel_air(W, kb, 1, ln, u, w, thd)
-    _strips(W, 0, 0, n_in, half_rho_c, cst, st_s, st_w, single, S)
-    _strips(W, 1, n_in, ns, half_rho_c, cst, st_s, st_w, single, S)
+    _strips(W, n_in, half_rho_c, cst, st_s, st_w, single, S, D)
     _stage_post(W, ry, kb, rdy, cst, cit, sit)
 
 
@@ -581,6 +593,7 @@ def _run_worker(idx, queue, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, gu
     """
     W = np.zeros(N_ROWS * L)
     S = np.zeros((8, L), dtype=np.float32)
+    D = np.zeros((8, L))
     mom = _moments(pt_s, pt_xi, pt_m, pt_panel)
     rec = np.zeros((L, RAW_SIZE))
     lane_ind = np.full(L, -1, dtype=np.int64)
@@ -606,20 +619,20 @@ def _run_worker(idx, queue, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, gu
         for ln in range(L):
             W[R_T * L + ln] = steps[ln] * dt + dt
         _kin(W, R_KC, cst, mom)
-        _derivs(W, R_Y, R_KA, R_K1, cst, st_s, st_w, n_in, cit, sit, single, S)
+        _derivs(W, R_Y, R_KA, R_K1, cst, st_s, st_w, n_in, cit, sit, single, S, D)
         _joint_power(W, cst, mom)
         for m in range(6):
             for ln in range(L):
                 W[(R_YT + m) * L + ln] = W[(R_Y + m) * L + ln] + half * W[(R_K1 + m) * L + ln]
-        _derivs(W, R_YT, R_KB, R_K2, cst, st_s, st_w, n_in, cit, sit, single, S)
+        _derivs(W, R_YT, R_KB, R_K2, cst, st_s, st_w, n_in, cit, sit, single, S, D)
         for m in range(6):
             for ln in range(L):
                 W[(R_YT + m) * L + ln] = W[(R_Y + m) * L + ln] + half * W[(R_K2 + m) * L + ln]
-        _derivs(W, R_YT, R_KB, R_K3, cst, st_s, st_w, n_in, cit, sit, single, S)
+        _derivs(W, R_YT, R_KB, R_K3, cst, st_s, st_w, n_in, cit, sit, single, S, D)
         for m in range(6):
             for ln in range(L):
                 W[(R_YT + m) * L + ln] = W[(R_Y + m) * L + ln] + dt * W[(R_K3 + m) * L + ln]
-        _derivs(W, R_YT, R_KC, R_K4, cst, st_s, st_w, n_in, cit, sit, single, S)
+        _derivs(W, R_YT, R_KC, R_K4, cst, st_s, st_w, n_in, cit, sit, single, S, D)
         for m in range(6):
             for ln in range(L):
                 W[(R_YT + m) * L + ln] = W[(R_Y + m) * L + ln] + sixth * (
@@ -689,15 +702,21 @@ def _run_worker(idx, queue, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, gu
 
 
 @numba.njit(cache=True, parallel=True, nogil=True, error_model='numpy')
-def fly_lanes(order, n_workers, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, cst,  # noqa: ANN001, ANN202, E501
-              st_s, st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel, raw, cit, sit, single):
+def fly_lanes(order, n_workers, genes, theta0_rad, speed0_mps, n_steps, window_start_step,  # noqa: ANN001, ANN202, E501
+              dt_s, guards, constants, strip_span_m, strip_width_m, strip_panel, n_inner_strips,
+              point_span_m, point_offset_m, point_mass_kg, point_panel, raw,
+              cos_tail_incidence, sin_tail_incidence, float32_strips):
     """Fly the individuals ``order`` (indices into ``genes``) on ``n_workers`` workers.
 
-    The workers share one queue (``_run_worker``). Runs without the GIL (``nogil``): the sim
-    node's executor thread keeps serving while an evaluation batch runs on its worker thread.
+    Arguments after ``guards`` are ``kernel_layout.model_arrays`` and the tail incidence's
+    cosine and sine; ``raw`` (N, RAW_SIZE) receives the records; ``float32_strips`` selects
+    the mixed precision. The workers share one queue (``_run_worker``). Runs without the GIL
+    (``nogil``): the sim node's executor thread keeps serving while a batch runs on its worker
+    thread.
     """
     queue = np.zeros(1, dtype=np.int64)
     for _ in numba.prange(n_workers):
-        _run_worker(order, queue, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, cst,
-                    st_s, st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel, raw, cit, sit,
-                    single)
+        _run_worker(order, queue, genes, theta0_rad, speed0_mps, n_steps, window_start_step, dt_s,
+                    guards, constants, strip_span_m, strip_width_m, strip_panel, n_inner_strips,
+                    point_span_m, point_offset_m, point_mass_kg, point_panel, raw,
+                    cos_tail_incidence, sin_tail_incidence, float32_strips)

@@ -9,12 +9,9 @@ twist trigonometry is done once per panel, the mirrored wing is never computed (
 (where power is sampled), and all work buffers are allocated once per individual.
 
 It uses libm's atan2/exp/sin/cos exactly as the reference does. ``batch.py`` runs it when a
-trajectory is recorded; the population-lane kernel (``lanes.py``) shares its buffer layouts.
-
-The step-by-step ``Simulator`` runs the same functions through ``sim_fly_streamed`` (joints given
-at each step's start, acceleration held over the step) and ``sim_fly_gait`` (the sinusoidal gait):
-both fill the stage kinematics with ``_joint_kinematics`` (the gait via ``_kinematics``) and share
-one RK4 step (``_sim_rk4``); state and work buffers live in arrays the caller owns.
+trajectory is recorded; the buffer layouts are in ``kernel_layout.py``, shared with the
+population-lane kernel (``lanes.py``); the step-by-step simulator's kernel (``step_kernel.py``)
+runs these same functions one step at a time.
 """
 
 from __future__ import annotations
@@ -25,7 +22,6 @@ import numba
 import numpy as np
 
 from flap_sim.core.aero import section_coefficients
-from flap_sim.core.dynamics import ModelParams
 from flap_sim.core.evaluation import (
     RAW_DEV_ALL,
     RAW_DEV_WINDOW,
@@ -50,45 +46,78 @@ from flap_sim.core.evaluation import (
     REASON_NONE,
     guard_reason,
 )
+from flap_sim.core.kernel_layout import (
+    C_A,
+    C_A0,
+    C_AT,
+    C_CD0,
+    C_CDA,
+    C_CDT,
+    C_CHORD,
+    C_DW,
+    C_G,
+    C_IB,
+    C_IT,
+    C_KI,
+    C_KIT,
+    C_LT,
+    C_M,
+    C_MB,
+    C_RHO,
+    C_SCALE,
+    C_ST,
+    C_STALL,
+    C_SW,
+    C_XBC,
+    C_XQC,
+    K_ESY,
+    K_ESZ,
+    K_INERTIA,
+    K_PCROSS,
+    K_PDOT,
+    K_QD0,
+    K_S1X,
+    K_S1Z,
+    K_S2X,
+    K_S2Z,
+    K_S3X,
+    K_S3Z,
+    K_SIZE,
+    P_AC0,
+    P_AC1,
+    P_AN0,
+    P_AN1,
+    P_BC0,
+    P_BC1,
+    P_BN0,
+    P_BN1,
+    P_CAX,
+    P_CAY,
+    P_CAZ,
+    P_CDX,
+    P_CDY,
+    P_CDZ,
+    P_CX,
+    P_CY,
+    P_CZ,
+    P_ESAX,
+    P_ESAY,
+    P_ESAZ,
+    P_ESDX,
+    P_ESDY,
+    P_ESDZ,
+    P_KC1,
+    P_KN0,
+    P_KN1,
+    P_NX,
+    P_NY,
+    P_NZ,
+    P_QD,
+    P_SIZE,
+)
 
 _coefficients = numba.njit(cache=True, inline='always')(section_coefficients)
 _guard = numba.njit(cache=True, inline='always')(guard_reason)
-
-# constants vector layout
-(C_RHO, C_G, C_CHORD, C_XQC, C_A, C_A0, C_CD0, C_KI, C_STALL, C_SCALE, C_CDA, C_SW, C_ST, C_AT,
- C_CDT, C_KIT, C_LT, C_IT, C_DW, C_M, C_MB, C_XBC, C_IB) = range(23)
-N_CONST = 23
-
-# kinematics buffer layout (one stage time): per panel block of P_SIZE, then the mass sums
-(P_CX, P_CY, P_CZ, P_NX, P_NY, P_NZ, P_ESDX, P_ESDY, P_ESDZ, P_CDX, P_CDY, P_CDZ, P_ESAX,
- P_ESAY, P_ESAZ, P_CAX, P_CAY, P_CAZ, P_AC0, P_AC1, P_AN0, P_AN1, P_KC1, P_KN0, P_KN1, P_BC0,
- P_BC1, P_BN0, P_BN1, P_QD) = range(30)
-P_SIZE = 30
-K_ESY, K_ESZ = 2 * P_SIZE, 2 * P_SIZE + 1
-(K_S1X, K_S1Z, K_S2X, K_S2Z, K_S3X, K_S3Z, K_PDOT, K_PCROSS, K_INERTIA, K_QD0) = range(
-    2 * P_SIZE + 2, 2 * P_SIZE + 12)
-K_SIZE = 2 * P_SIZE + 12
-N_TRAJ = 11
-
-
-def constants(params: ModelParams) -> np.ndarray:
-    """The ``C_*`` constants vector of ``params``."""
-    ac, geo = params.aircraft, params.geometry
-    c = np.zeros(N_CONST)
-    c[C_RHO], c[C_G], c[C_CHORD], c[C_XQC] = (ac.air_density_kgpm3, ac.gravity_mps2, geo.chord_m,
-                                              geo.quarter_chord_x_m)
-    c[C_A], c[C_A0], c[C_CD0], c[C_KI] = (ac.wing_lift_slope_per_rad, ac.zero_lift_angle_rad,
-                                          ac.profile_drag, params.wing_induced_factor)
-    c[C_STALL], c[C_SCALE], c[C_CDA], c[C_SW] = (ac.stall_angle_rad, params.stall_scale,
-                                                 ac.fuselage_drag_area_m2, ac.wing_area_m2)
-    c[C_ST], c[C_AT], c[C_CDT], c[C_KIT] = (ac.tail_area_m2, ac.tail_lift_slope_per_rad,
-                                            ac.tail_profile_drag, params.tail_induced_factor)
-    c[C_LT], c[C_IT] = ac.tail_arm_m, ac.tail_incidence_rad
-    c[C_DW] = ac.downwash_gradient / ac.wing_lift_slope_per_rad
-    c[C_M], c[C_MB], c[C_XBC] = ac.mass_kg, ac.body_mass_kg, geo.body_cg_x_m
-    c[C_IB] = ac.body_pitch_inertia_kgm2
-    return c
-
 
 @numba.njit(cache=True, inline='always')
 def _cross(ax, ay, az, bx, by, bz):  # noqa: ANN001, ANN202
@@ -322,9 +351,44 @@ def _joint_power(y, kin, cst, st_s, st_panel, pt_s, pt_xi, pt_m, pt_panel, acc, 
     return pos, 2.0 * (p0 + p1 + p2)
 
 
+@numba.njit(cache=True, inline='always')
+def _rk4_rest(y, yt, k1, k2, k3, k4, acc, fc, fn, kin_b, kin_c, dt, cst, st_s, st_w, st_panel,  # noqa: ANN001, ANN202, E501
+              n_in):
+    """RK4 stages 2-4 from the slope ``k1`` at ``y``; the new state into ``yt``.
+
+    Stages 2 and 3 use the kinematics ``kin_b`` (t + dt/2), stage 4 ``kin_c`` (t + dt); the
+    step kernel (``_sim_rk4``) and the batch kernel (``fly_batch_scalar``) share it.
+    """
+    half = 0.5 * dt
+    sixth = dt / 6.0
+    for m in range(6):
+        yt[m] = y[m] + half * k1[m]
+    _derivatives(yt, kin_b, cst, st_s, st_w, st_panel, n_in, k2, acc, fc, fn)
+    for m in range(6):
+        yt[m] = y[m] + half * k2[m]
+    _derivatives(yt, kin_b, cst, st_s, st_w, st_panel, n_in, k3, acc, fc, fn)
+    for m in range(6):
+        yt[m] = y[m] + dt * k3[m]
+    _derivatives(yt, kin_c, cst, st_s, st_w, st_panel, n_in, k4, acc, fc, fn)
+    for m in range(6):
+        yt[m] = y[m] + sixth * (k1[m] + 2.0 * k2[m] + 2.0 * k3[m] + k4[m])
+
+
 @numba.njit(cache=True, parallel=True, nogil=True)
-def fly_batch_scalar(genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, cst, st_s, st_w,  # noqa: ANN001, ANN202, E501
-               st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel, active, raw, traj, record_every):
+def fly_batch_scalar(genes, theta0_rad, speed0_mps, n_steps, window_start_step, dt_s, guards,  # noqa: ANN001, ANN202, E501
+                     constants, strip_span_m, strip_width_m, strip_panel, n_inner_strips,
+                     point_span_m, point_offset_m, point_mass_kg, point_panel, active, raw, traj,
+                     record_every):
+    """Fly ``genes`` (N, 8) one individual per thread; rows of ``raw`` receive the records.
+
+    Arguments after ``guards`` are ``kernel_layout.model_arrays``; ``active`` marks the rows to
+    fly; ``traj`` (N, rows, N_TRAJ) receives every ``record_every``-th step (0: none).
+    """
+    theta0, speed0, n_steps_arr, k_ws_arr, dt = (theta0_rad, speed0_mps, n_steps,
+                                                 window_start_step, dt_s)
+    cst, st_s, st_w, st_panel, n_in = (constants, strip_span_m, strip_width_m, strip_panel,
+                                       n_inner_strips)
+    pt_s, pt_xi, pt_m, pt_panel = point_span_m, point_offset_m, point_mass_kg, point_panel
     n = genes.shape[0]
     for ind in numba.prange(n):
         if not active[ind]:
@@ -352,7 +416,6 @@ def fly_batch_scalar(genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, c
             r[RAW_X_WS], r[RAW_Z_WS], r[RAW_WS_REACHED] = 0.0, 0.0, 1.0
         _kinematics(gi, 0.0, cst, pt_s, pt_xi, pt_m, pt_panel, kin_a)
         half = 0.5 * dt
-        sixth = dt / 6.0
         for k in range(n_steps):
             t = k * dt
             _kinematics(gi, t + half, cst, pt_s, pt_xi, pt_m, pt_panel, kin_b)
@@ -370,17 +433,8 @@ def fly_batch_scalar(genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, c
                     row[7 + jj] = gi[2 + 3 * jj] + gi[3 + 3 * jj] * math.sin(
                         2.0 * math.pi / gi[1] * t + 2.0 * math.pi * gi[4 + 3 * jj])
                 row[9], row[10] = ppos, pnet
-            for m in range(6):
-                yt[m] = y[m] + half * k1[m]
-            _derivatives(yt, kin_b, cst, st_s, st_w, st_panel, n_in, k2, acc, fc, fn)
-            for m in range(6):
-                yt[m] = y[m] + half * k2[m]
-            _derivatives(yt, kin_b, cst, st_s, st_w, st_panel, n_in, k3, acc, fc, fn)
-            for m in range(6):
-                yt[m] = y[m] + dt * k3[m]
-            _derivatives(yt, kin_c, cst, st_s, st_w, st_panel, n_in, k4, acc, fc, fn)
-            for m in range(6):
-                yt[m] = y[m] + sixth * (k1[m] + 2.0 * k2[m] + 2.0 * k3[m] + k4[m])
+            _rk4_rest(y, yt, k1, k2, k3, k4, acc, fc, fn, kin_b, kin_c, dt, cst, st_s, st_w,
+                      st_panel, n_in)
             if k >= k_ws:
                 r[RAW_PPOS_WINDOW] += ppos
                 r[RAW_PNET_WINDOW] += pnet
@@ -402,192 +456,3 @@ def fly_batch_scalar(genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, c
             if k + 1 >= k_ws:
                 r[RAW_DEV_WINDOW] = max(r[RAW_DEV_WINDOW], abs(y[1] - r[RAW_Z_WS]))
             kin_a, kin_c = kin_c, kin_a
-
-
-def model_arrays(params: ModelParams) -> tuple:
-    """Constants and strip / mass-point arrays of ``params`` in the kernels' argument order."""
-    geo = params.geometry
-    n_in = int(np.sum(geo.strip_panel == 0))
-    return (constants(params), geo.strip_span_m.astype(np.float64),
-            geo.strip_width_m.astype(np.float64), geo.strip_panel.astype(np.int64), n_in,
-            params.point_span_m.astype(np.float64), params.point_offset_m.astype(np.float64),
-            params.point_mass_kg.astype(np.float64), params.point_panel.astype(np.int64))
-
-
-# --- step-by-step simulator (``simulator.py``): one flight, state and buffers owned by the caller
-# model vector: the C_* constants, dt and the guards, then the strip and mass-point arrays
-M_DT, M_MAX_PITCH, M_MIN_SPEED, M_MAX_SPEED = range(N_CONST, N_CONST + 4)
-M_ARRAYS = N_CONST + 4
-# work rows: state, state at the last step's start, trial state, RK4 slopes, body accelerations,
-# the three stage kinematics, strip forces, joints at the last step's start (q, qd, qdd: 9) and
-# the last step's start time (W_T0[0], NaN before the first step)
-(W_Y, W_Y0, W_YT, W_K1, W_K2, W_K3, W_K4, W_ACC, W_KA, W_KB, W_KC, W_FC, W_FN, W_J,
- W_T0) = range(15)
-W_ROWS = 15
-
-
-def sim_arrays(params: ModelParams, dt_s: float, max_pitch_rad: float, min_speed_mps: float,
-               max_speed_mps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(model, imodel, work) of the simulator kernels: float model, int model, work buffers."""
-    cst, st_s, st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel = model_arrays(params)
-    head = np.array([dt_s, max_pitch_rad, min_speed_mps, max_speed_mps])
-    model = np.concatenate((cst, head, st_s, st_w, pt_s, pt_xi, pt_m))
-    imodel = np.concatenate((np.array([st_s.size, n_in, pt_s.size], dtype=np.int64), st_panel,
-                             pt_panel)).astype(np.int64)
-    work = np.zeros((W_ROWS, max(K_SIZE, st_s.size, 9)))
-    work[W_T0, 0] = math.nan
-    return model, imodel, work
-
-
-@numba.njit(cache=True)
-def _unpack(model, imodel):  # noqa: ANN001, ANN202
-    n_st, n_in, n_pt = imodel[0], imodel[1], imodel[2]
-    o = M_ARRAYS
-    return (model[:N_CONST], model[o:o + n_st], model[o + n_st:o + 2 * n_st],
-            imodel[3:3 + n_st], n_in, model[o + 2 * n_st:o + 2 * n_st + n_pt],
-            model[o + 2 * n_st + n_pt:o + 2 * n_st + 2 * n_pt],
-            model[o + 2 * n_st + 2 * n_pt:o + 2 * n_st + 3 * n_pt],
-            imodel[3 + n_st:3 + n_st + n_pt])
-
-
-@numba.njit(cache=True)
-def _held_kinematics(j, tau, cst, pt_s, pt_xi, pt_m, pt_panel, kin):  # noqa: ANN001, ANN202
-    """``kin`` for joints j = (q, qd, qdd) at a step's start, acceleration held for ``tau``."""
-    _joint_kinematics(j[0] + j[3] * tau + 0.5 * j[6] * tau * tau, j[3] + j[6] * tau, j[6],
-                      j[1] + j[4] * tau + 0.5 * j[7] * tau * tau, j[4] + j[7] * tau, j[7],
-                      j[2] + j[5] * tau + 0.5 * j[8] * tau * tau, j[5] + j[8] * tau, j[8],
-                      cst, pt_s, pt_xi, pt_m, pt_panel, kin)
-
-
-@numba.njit(cache=True)
-def _sim_rk4(work, model, imodel):  # noqa: ANN001, ANN202
-    """RK4 step of work[W_Y] over the stage kinematics W_KA/KB/KC; (ppos, pnet, reason).
-
-    The state advances only when no guard trips; W_Y0 keeps the state at the step's start.
-    """
-    cst, st_s, st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel = _unpack(model, imodel)
-    y, y0, yt, acc = work[W_Y], work[W_Y0], work[W_YT], work[W_ACC]
-    k1, k2, k3, k4 = work[W_K1], work[W_K2], work[W_K3], work[W_K4]
-    kin_a, kin_b, kin_c, fc, fn = work[W_KA], work[W_KB], work[W_KC], work[W_FC], work[W_FN]
-    dt = model[M_DT]
-    half = 0.5 * dt
-    sixth = dt / 6.0
-    _derivatives(y, kin_a, cst, st_s, st_w, st_panel, n_in, k1, acc, fc, fn)
-    ppos, pnet = _joint_power(y, kin_a, cst, st_s, st_panel, pt_s, pt_xi, pt_m, pt_panel, acc,
-                              fc, fn)
-    for m in range(6):
-        yt[m] = y[m] + half * k1[m]
-    _derivatives(yt, kin_b, cst, st_s, st_w, st_panel, n_in, k2, acc, fc, fn)
-    for m in range(6):
-        yt[m] = y[m] + half * k2[m]
-    _derivatives(yt, kin_b, cst, st_s, st_w, st_panel, n_in, k3, acc, fc, fn)
-    for m in range(6):
-        yt[m] = y[m] + dt * k3[m]
-    _derivatives(yt, kin_c, cst, st_s, st_w, st_panel, n_in, k4, acc, fc, fn)
-    for m in range(6):
-        yt[m] = y[m] + sixth * (k1[m] + 2.0 * k2[m] + 2.0 * k3[m] + k4[m])
-    reason = _guard(yt[0], yt[1], yt[2], yt[3], yt[4], yt[5], model[M_MAX_PITCH],
-                    model[M_MIN_SPEED], model[M_MAX_SPEED])
-    for m in range(6):
-        y0[m] = y[m]
-        if reason == REASON_NONE:
-            y[m] = yt[m]
-    return ppos, pnet, reason
-
-
-@numba.njit(cache=True)
-def sim_fly_streamed(work, model, imodel, steps0, q, qd, qdd, out, energy):  # noqa: ANN001, ANN202, E501
-    """Fly the rows of q, qd, qdd (n, 3: values at each step's start) from step ``steps0``.
-
-    Stops after a guard trips. Returns (steps advanced, positive and net power of the last step
-    tried, its guard reason, energy used); row k of ``out`` (if it has one) gets step k's
-    (positive power, net power, energy used).
-    """
-    cst, st_s, st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel = _unpack(model, imodel)
-    dt = model[M_DT]
-    j = work[W_J]
-    ppos = pnet = 0.0
-    reason = REASON_NONE
-    done = 0
-    for k in range(q.shape[0]):
-        t0 = (steps0 + k) * dt
-        for m in range(3):
-            j[m], j[3 + m], j[6 + m] = q[k, m], qd[k, m], qdd[k, m]
-        work[W_T0, 0] = t0
-        _held_kinematics(j, t0 - t0, cst, pt_s, pt_xi, pt_m, pt_panel, work[W_KA])
-        _held_kinematics(j, (t0 + 0.5 * dt) - t0, cst, pt_s, pt_xi, pt_m, pt_panel, work[W_KB])
-        _held_kinematics(j, (t0 + dt) - t0, cst, pt_s, pt_xi, pt_m, pt_panel, work[W_KC])
-        ppos, pnet, reason = _sim_rk4(work, model, imodel)
-        energy += ppos * dt
-        if k < out.shape[0]:
-            out[k, 0], out[k, 1], out[k, 2] = ppos, pnet, energy
-        if reason != REASON_NONE:
-            break
-        done += 1
-    return done, ppos, pnet, reason, energy
-
-
-@numba.njit(cache=True)
-def sim_fly_staged(work, model, imodel, steps0, q, qd, qdd, out, energy):  # noqa: ANN001, ANN202, E501
-    """Fly (rows - 1) // 2 steps of joints sampled at RK4's stage times; as ``sim_fly_streamed``.
-
-    Rows 2k, 2k + 1 and 2k + 2 of q, qd, qdd ((2n + 1, 3)) are the joints at the start, the
-    middle and the end of step k, so each stage sees the commanded motion itself (no
-    acceleration held over the step).
-    """
-    cst, st_s, st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel = _unpack(model, imodel)
-    dt = model[M_DT]
-    j = work[W_J]
-    ppos = pnet = 0.0
-    reason = REASON_NONE
-    done = 0
-    for k in range((q.shape[0] - 1) // 2):
-        for m in range(3):
-            j[m], j[3 + m], j[6 + m] = q[2 * k, m], qd[2 * k, m], qdd[2 * k, m]
-        work[W_T0, 0] = (steps0 + k) * dt
-        for stage in range(3):
-            r = 2 * k + stage
-            _joint_kinematics(q[r, 0], qd[r, 0], qdd[r, 0], q[r, 1], qd[r, 1], qdd[r, 1],
-                              q[r, 2], qd[r, 2], qdd[r, 2], cst, pt_s, pt_xi, pt_m, pt_panel,
-                              work[W_KA + stage])
-        ppos, pnet, reason = _sim_rk4(work, model, imodel)
-        energy += ppos * dt
-        if k < out.shape[0]:
-            out[k, 0], out[k, 1], out[k, 2] = ppos, pnet, energy
-        if reason != REASON_NONE:
-            break
-        done += 1
-    return done, ppos, pnet, reason, energy
-
-
-@numba.njit(cache=True)
-def sim_fly_gait(work, model, imodel, steps0, genes, n, out, energy):  # noqa: ANN001, ANN202
-    """Fly ``n`` steps of the gait ``genes`` from step ``steps0``; as ``sim_fly_streamed``."""
-    cst, st_s, st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel = _unpack(model, imodel)
-    dt = model[M_DT]
-    j = work[W_J]
-    two_pi = 2.0 * math.pi
-    w = two_pi / genes[1]
-    ppos = pnet = 0.0
-    reason = REASON_NONE
-    done = 0
-    for k in range(n):
-        t0 = (steps0 + k) * dt
-        for m in range(3):  # joints at the step's start (for the snapshot), as joint_angles
-            arg = w * t0 + (0.0 if m == 0 else two_pi * genes[1 + 3 * m])
-            amp = genes[0] if m == 0 else genes[3 * m]
-            j[m] = (0.0 if m == 0 else genes[3 * m - 1]) + amp * math.sin(arg)
-            j[3 + m] = amp * w * math.cos(arg)
-            j[6 + m] = -amp * w * w * math.sin(arg)
-        work[W_T0, 0] = t0
-        _kinematics(genes, t0, cst, pt_s, pt_xi, pt_m, pt_panel, work[W_KA])
-        _kinematics(genes, t0 + 0.5 * dt, cst, pt_s, pt_xi, pt_m, pt_panel, work[W_KB])
-        _kinematics(genes, t0 + dt, cst, pt_s, pt_xi, pt_m, pt_panel, work[W_KC])
-        ppos, pnet, reason = _sim_rk4(work, model, imodel)
-        energy += ppos * dt
-        if k < out.shape[0]:
-            out[k, 0], out[k, 1], out[k, 2] = ppos, pnet, energy
-        if reason != REASON_NONE:
-            break
-        done += 1
-    return done, ppos, pnet, reason, energy

@@ -2,7 +2,7 @@
 
 One ``Simulator`` advances the dynamics by the protocol's time step, with the joint motion either
 streamed from outside (``step``) or generated from the sinusoidal gait (``step_kinematics``).
-Engine ``numba`` (default) runs the compiled scalar kernel (``scalar_kernel.py``, the batch
+Engine ``numba`` (default) runs the compiled step kernel (``step_kernel.py``, the batch
 engine's physics; streamed and analytic joints go through the same joint-kinematics and
 derivative code, only the joint values at the RK4 stage times differ); ``reference`` runs the
 readable numpy model (``dynamics.py``) through ``_advance``. They agree to ~1e-12 relative.
@@ -23,7 +23,7 @@ from flap_sim.core.evaluation import REASON_NONE, REASON_TEXT, guard_reason
 from flap_sim.core.integrator import rk4_step
 from flap_sim.core.kinematics import joint_angles
 from flap_sim.core.protocol import STATUS_INVALID, STATUS_OK, EvaluationProtocol
-from flap_sim.core.scalar_kernel import (
+from flap_sim.core.step_kernel import (
     W_J,
     W_T0,
     W_Y,
