@@ -31,10 +31,11 @@ from trajectory_msgs.msg import JointTrajectory
 
 from flap_controller.convert import chunk_to_trajectory, genes_to_msg, time_to_seconds
 from flap_controller.core.closed_loop import SpeedPI, WingbeatAverager
-from flap_controller.core.config import ControllerConfig, from_mapping
+from flap_controller.core.config import ControllerConfig
 from flap_controller.core.speed_plan import SpeedLoop, SpeedPlan
 from flap_controller.core.streaming import StreamPolicy, plan_chunk
 from flap_controller.core.switching import KinematicsSwitcher, SwitchState
+from flap_controller.node_params import declare_config
 from flap_msgs.msg import FlightState, WingKinematics
 from flap_sim.core.gait_model import load_gait_model
 from flap_sim.ros_util import run_node
@@ -48,11 +49,7 @@ class ControllerNode(Node):
 
     def __init__(self) -> None:
         super().__init__('controller')
-        defaults = ControllerConfig()
-        values = {}
-        for name in ControllerConfig.__dataclass_fields__:
-            values[name] = self.declare_parameter(name, getattr(defaults, name)).value
-        self.config: ControllerConfig = from_mapping(ControllerConfig, values)
+        self.config: ControllerConfig = declare_config(self, ControllerConfig)
         cfg = self.config
         if not cfg.model_path:
             raise ValueError('model_path must name a model.yaml (flap analyze output)')

@@ -19,7 +19,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from flap_controller.core.bagio import SplitBagWriter, make_typestore
-from flap_controller.core.config import RecorderConfig, from_mapping
+from flap_controller.core.config import RecorderConfig
+from flap_controller.node_params import declare_config
 from flap_sim.ros_util import run_node
 
 IGNORED = ('/rosout', '/parameter_events')
@@ -36,13 +37,7 @@ class RecorderNode(Node):
 
     def __init__(self) -> None:
         super().__init__('recorder')
-        self.declare_parameter('output', '')
-        self.declare_parameter('topics', [''])
-        self.declare_parameter('split_period_s', RecorderConfig.split_period_s)
-        self.declare_parameter('discovery_period_s', RecorderConfig.discovery_period_s)
-        values = {n: self.get_parameter(n).value for n in
-                  ('output', 'topics', 'split_period_s', 'discovery_period_s')}
-        self.config: RecorderConfig = from_mapping(RecorderConfig, values)
+        self.config: RecorderConfig = declare_config(self, RecorderConfig)
         if not self.config.output:
             raise ValueError('output must name the bag directory to create')
         self.wanted = {self._resolve(t) for t in self.config.topics}

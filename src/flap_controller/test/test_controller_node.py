@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from flap_sim.core.gait_model import GaitModel, ParameterModel, save_gait_model
-from flap_sim.orchestrator import NodeProcess, ros_environment
+from flap_sim.orchestrator import NodeProcess, ros_environment, wait_until
 
 pytestmark = pytest.mark.ros
 
@@ -287,6 +287,31 @@ def test_bad_parameter_names_field_and_range(tmp_path):
     with proc:
         assert proc.process.wait(timeout=20) == 2
     assert 'zero_threshold_deg=45.0 outside the allowed range [0.0, 10.0]' in proc.log_text()
+
+
+def test_parameter_of_the_wrong_type_exits_2_naming_it(tmp_path):
+    make_model(tmp_path / 'model.yaml')
+    proc = NodeProcess('controller', ['--ros-args', '-p', f'model_path:={tmp_path}/model.yaml',
+                                      '-p', 'closed_loop_wingbeats:=2.5'],
+                       env=ros_environment(), log_path=tmp_path / 'c.log')
+    with proc:
+        assert proc.process.wait(timeout=20) == 2
+    assert 'parameter closed_loop_wingbeats:' in proc.log_text(), proc.log_text()
+
+
+def test_unknown_parameter_in_a_params_file_is_named_in_a_warning(tmp_path):
+    make_model(tmp_path / 'model.yaml')
+    params = tmp_path / 'params.yaml'
+    params.write_text('controller:\n  ros__parameters:\n    zero_treshold_deg: 1.0\n')
+    proc = NodeProcess('controller', ['--ros-args', '--params-file', str(params), '-p',
+                                      f'model_path:={tmp_path}/model.yaml'],
+                       env=ros_environment(), log_path=tmp_path / 'c.log')
+    with proc:
+        assert wait_until(lambda: 'controller: model' in proc.log_text()
+                          or not proc.running(), 20), proc.log_text()
+        assert proc.running(), proc.log_text()
+    text = proc.log_text()
+    assert 'unknown parameter(s) ignored: zero_treshold_deg (known: model_path,' in text, text
 
 
 def test_simulator_reset_restarts_the_timeline(controller):

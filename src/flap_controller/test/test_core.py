@@ -31,12 +31,37 @@ def test_config_defaults_and_ranges():
         ControllerConfig(horizon_s=float('nan'))
     with pytest.raises(ValueError, match='speed_source'):
         ControllerConfig(speed_source='gps')
-    cfg = from_mapping(ControllerConfig, {'kp': 1, 'closed_loop': 1, 'unknown': 3})
-    assert cfg.kp == 1.0 and cfg.closed_loop is True
+    cfg = from_mapping(ControllerConfig, {'kp': 1, 'closed_loop': True})
+    assert cfg.kp == 1.0 and isinstance(cfg.kp, float) and cfg.closed_loop is True
     rc = from_mapping(RecorderConfig, {'topics': ['', '/a'], 'output': 'x'})
     assert rc.topics == ('/a',)
     with pytest.raises(ValueError, match='split_period_s'):
         RecorderConfig(split_period_s=0.0)
+
+
+@pytest.mark.parametrize('cls, values, text', [
+    (ControllerConfig, {'kp': 1.0, 'kpp': 3},
+     r'unknown ControllerConfig key\(s\): kpp \(known: model_path, .*warn_throttle_s\)'),
+    (RecorderConfig, {'outptu': 'x', 'topic': []},
+     r'unknown RecorderConfig key\(s\): outptu, topic \(known: output, topics, '),
+    (ControllerConfig, {'closed_loop': 1}, r'closed_loop must be a bool .*got 1'),
+    (ControllerConfig, {'six_joints': 'false'}, r"six_joints must be a bool .*got 'false'"),
+    (ControllerConfig, {'kp': True}, r'kp must be a number in \[0.0, 10.0\], got True'),
+    (ControllerConfig, {'kp': '3'}, r"kp must be a number in \[0.0, 10.0\], got '3'"),
+    (ControllerConfig, {'closed_loop_wingbeats': 2.5},
+     r'closed_loop_wingbeats must be an integer in \[1, 100\], got 2.5'),
+    (ControllerConfig, {'closed_loop_wingbeats': True}, r'closed_loop_wingbeats must be an int'),
+    (ControllerConfig, {'closed_loop_wingbeats': 0}, r'closed_loop_wingbeats=0 outside'),
+    (ControllerConfig, {'speed_source': 3}, r'speed_source must be a string, got 3'),
+    (ControllerConfig, {'model_path': None}, r'model_path must be a string'),
+    (RecorderConfig, {'split_period_s': '5'}, r'split_period_s must be a number in \(0.0, '),
+    (RecorderConfig, {'topics': '/odom'}, r"topics must be a list of strings, got '/odom'"),
+    (RecorderConfig, {'topics': ['/odom', 3]}, r'topics must be a list of strings'),
+    (RecorderConfig, {'output': 1}, r'output must be a string, got 1'),
+])
+def test_config_refuses_unknown_keys_and_wrong_types(cls, values, text):
+    with pytest.raises(ValueError, match=text):
+        from_mapping(cls, values)
 
 
 def test_yaml_configs_mirror_the_dataclass_defaults():

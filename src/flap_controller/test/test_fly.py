@@ -29,6 +29,14 @@ def _joint_motion(bag):
     return np.array(rows)
 
 
+def _positions(bag):
+    """(stamp, x) of every valid /flight_state message of a bag, in time order."""
+    rows = sorted((m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, m.x)
+                  for topic, _, _, m in read_messages(bag)
+                  if topic == '/flight_state' and m.status == 0)
+    return np.array(rows).T
+
+
 @pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
 def test_fly_schedule_then_bag_analyze(tmp_path, model_path, mode):
     out = tmp_path / 'sched'
@@ -75,7 +83,16 @@ def test_fly_speed_table_parallel(tmp_path, model_path):
         rows = list(csv.DictReader(fh))
     assert [float(r['desired_mps']) for r in rows] == [11.0, 20.0]
     for r in rows:
-        assert float(r['mean_mps']) > 0 and float(r['abs_error_pct']) >= 0
+        desired, mean = float(r['desired_mps']), float(r['mean_mps'])
+        # the table's speed is what the bag holds: delta x / delta t of /flight_state over
+        # the window that ends at the duration, recomputed here without the analysis code
+        t, x = _positions(out / 'flights' / f'v{desired:g}' / 'bag')
+        window = float(r['window_s'])
+        assert 0.5 < window <= 1.0, window  # whole wingbeats within --window
+        x0, x1 = np.interp([2.0 - window, 2.0], t, x)
+        assert mean == pytest.approx((x1 - x0) / window, abs=2e-3)
+        assert float(r['abs_error_pct']) == pytest.approx(
+            abs(mean - desired) / desired * 100.0, abs=0.01)
     md = (out / 'speed_table.md').read_text()
     assert '17.61' in md and '11.23' in md
     assert (out / 'speed_traces.png').stat().st_size > 0

@@ -7,8 +7,9 @@ import textwrap
 import time
 
 import pytest
+from rosbags.highlevel import AnyReader
 
-from flap_controller.core.bagio import read_messages
+from flap_controller.core.bagio import make_typestore, read_messages
 from flap_sim.orchestrator import NodeProcess, ros_environment, wait_until
 
 pytestmark = pytest.mark.ros
@@ -68,15 +69,44 @@ def publisher(tmp_path):
 
 
 def _recorder(tmp_path, env, bag, split):
+    # split_perod_s: a misspelt parameter, which must be named in a warning
     return NodeProcess('recorder', ['--ros-args', '-p', f'output:={bag}', '-p', TOPICS,
-                                    '-p', f'split_period_s:={split}'], env=env,
+                                    '-p', f'split_period_s:={split}', '-p',
+                                    'split_perod_s:=9.0'], env=env,
                        log_path=tmp_path / 'recorder.log')
+
+
+def _bag_contents(bag):
+    """Read the bag with rosbags' own AnyReader (not the project's reader): the per-topic
+    counts listed in metadata.yaml and the odom and flight_state sequence numbers read."""
+    listed, odom, state = {}, [], []
+    with AnyReader([bag], default_typestore=make_typestore()) as reader:
+        for conn in reader.connections:
+            listed[conn.topic] = listed.get(conn.topic, 0) + conn.msgcount
+        for conn, _, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == '/odom':
+                odom.append(msg.twist.twist.linear.x)
+            elif conn.topic == '/flight_state':
+                state.append(msg.joint_angles[2])
+    return listed, odom, state
+
+
+def _assert_holds_what_was_published(bag, at_least):
+    """Every message published between the first and the last one recorded is in the bag,
+    once, in order, and the counts listed in metadata.yaml are those of the messages read."""
+    listed, odom, state = _bag_contents(bag)
+    assert len(odom) >= at_least and len(state) >= at_least, (len(odom), len(state))
+    for seq in (odom, state):  # the publisher numbers its messages 0, 1, 2, ...
+        assert seq == [float(i) for i in range(int(seq[0]), int(seq[0]) + len(seq))]
+    assert listed['/odom'] == len(odom) and listed['/flight_state'] == len(state)
 
 
 def _wait_recording(rec, n_topics=4):
     ok = wait_until(lambda: rec.log_text().count('recording /') >= n_topics
                     or not rec.running(), 30.0)
     assert ok and rec.running(), rec.log_text()
+    assert 'unknown parameter(s) ignored: split_perod_s (known: output,' in rec.log_text()
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
@@ -106,6 +136,7 @@ def test_signal_closes_a_complete_bag(tmp_path, publisher, sig):
     assert fs.reason == f'n{i}' and fs.vx == 11.0 and fs.x == pytest.approx(0.11 * i)
     assert last['/active_kinematics'].period == 0.25
     assert not list(bag.glob('.open_*'))
+    _assert_holds_what_was_published(bag, 150)  # 1.5 s at 200 Hz, less discovery
 
 
 def test_sigkill_leaves_a_readable_bag(tmp_path, publisher):
@@ -120,4 +151,4 @@ def test_sigkill_leaves_a_readable_bag(tmp_path, publisher):
               if topic == '/odom']
     assert len(values) > 100  # at least the closed files (all but the last 0.3 s)
     assert values == sorted(values)
-    assert (bag / 'metadata.yaml').exists()
+    _assert_holds_what_was_published(bag, 100)

@@ -44,8 +44,6 @@ from flap_sim.sim_node import MAX_STEP_SERVICE_STEPS  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
-ROOT = Path(__file__).resolve().parents[3]
-LOG_DIR = ROOT / 'build' / 'test_sim_node'
 GAIT = np.array([math.radians(30.0), 0.25, math.radians(2.0), math.radians(10.0), 0.25,
                  math.radians(1.0), math.radians(15.0), 0.3])
 NAMES3 = ['dihedral', 'inner_twist', 'outer_twist']
@@ -191,12 +189,30 @@ class Harness:
         rclpy.try_shutdown()
 
 
-def start_sim(ns: str, *params: str) -> NodeProcess:
+def start_sim(log_dir: Path, ns: str, *params: str) -> NodeProcess:
+    """Start a sim under ``ns`` logging to a new file in ``log_dir`` (a fresh directory), so
+    that what a test finds there was written by this process (NodeProcess appends)."""
     args = ['--ros-args', '-r', f'__ns:={ns}', '-r', f'/clock:={ns}/clock']
     for p in params:
         args += ['-p', p]
-    env = ros_environment(log_dir=LOG_DIR / 'ros')
-    return NodeProcess('sim', args, env=env, log_path=LOG_DIR / f'{ns.strip("/")}.log').start()
+    log_path = log_dir / f'{ns.strip("/")}.log'
+    assert not log_path.exists(), f'{log_path} is not fresh'
+    env = ros_environment(log_dir=log_dir / 'ros')
+    return NodeProcess('sim', args, env=env, log_path=log_path).start()
+
+
+class LogSince:
+    """What a process shared by several tests has logged since this test began."""
+
+    def __init__(self, proc: NodeProcess) -> None:
+        self.path = proc.log_path
+        self.offset = self.path.stat().st_size if self.path.exists() else 0
+
+    def text(self) -> str:
+        """The log text written after the mark."""
+        with open(self.path, 'rb') as fh:
+            fh.seek(self.offset)
+            return fh.read().decode(errors='replace')
 
 
 def warm_up(inst: Instance) -> None:
@@ -235,8 +251,9 @@ def harness():
 
 
 @pytest.fixture(scope='module')
-def lock(harness):
-    proc = start_sim('/lock', 'mode:=lockstep', 'state_rate_hz:=100.0')
+def lock(harness, tmp_path_factory):
+    proc = start_sim(tmp_path_factory.mktemp('lock'), '/lock', 'mode:=lockstep',
+                     'state_rate_hz:=100.0')
     try:
         inst = Instance(harness, '/lock')
         inst.wait_ready()
@@ -248,11 +265,11 @@ def lock(harness):
     assert not harness.non_finite, harness.non_finite[:3]
 
 
-def test_invalid_parameter_at_start_exits_2():
-    proc = start_sim('/badparam', 'real_time_factor:=0.0')
+def test_invalid_parameter_at_start_exits_2(tmp_path):
+    proc = start_sim(tmp_path / 'rtf', '/badparam', 'real_time_factor:=0.0')
     assert proc.process.wait(timeout=30) == 2
     assert 'real_time_factor' in proc.log_text() and '0.01' in proc.log_text()
-    proc = start_sim('/badparam', 'mode:=warp')
+    proc = start_sim(tmp_path / 'mode', '/badparam', 'mode:=warp')
     assert proc.process.wait(timeout=30) == 2
     assert "mode='warp' not one of" in proc.log_text()
 
@@ -493,8 +510,9 @@ BAD_INPUTS = [
 
 
 @pytest.fixture(scope='module')
-def bad(harness):
-    proc = start_sim('/bad', 'mode:=lockstep', 'warn_throttle_s:=0.0', 'max_command_age_s:=0.05')
+def bad(harness, tmp_path_factory):
+    proc = start_sim(tmp_path_factory.mktemp('bad'), '/bad', 'mode:=lockstep',
+                     'warn_throttle_s:=0.0', 'max_command_age_s:=0.05')
     try:
         inst = Instance(harness, '/bad')
         inst.wait_ready()
@@ -520,8 +538,9 @@ def test_bad_joint_command_rejected(bad, label, spec, text):
             positions=spec.get('pos', [0.1] * len(names)), velocities=spec.get('vel', []),
             time_from_start=Duration(sec=ns // 10**9, nanosec=ns % 10**9)))
     before = bad.latest_time()
+    log = LogSince(bad.proc)
     bad.cmd.publish(msg)
-    assert wait_until(lambda: text in bad.proc.log_text(), 10), (text, bad.proc.log_text()[-600:])
+    assert wait_until(lambda: text in log.text(), 10), (text, log.text()[-600:])
     assert bad.proc.running()
     time.sleep(0.05)
     assert bad.latest_time() == before  # state untouched (lockstep: nothing moved)
@@ -530,12 +549,14 @@ def test_bad_joint_command_rejected(bad, label, spec, text):
 def test_bad_wing_kinematics_rejected_and_buffer_untouched(bad):
     kin = convert.genes_to_kinematics(GAIT)
     kin.period = math.nan
+    log = LogSince(bad.proc)
     bad.kin.publish(kin)
     text = 'wing_kinematics rejected: wing_kinematics.period=nan'
-    assert wait_until(lambda: text in bad.proc.log_text(), 10)
+    assert wait_until(lambda: text in log.text(), 10)
     kin.period, kin.dihedral_amplitude = 0.25, 1.0
+    log = LogSince(bad.proc)
     bad.kin.publish(kin)
-    assert wait_until(lambda: 'dihedral_amplitude=1.0 outside' in bad.proc.log_text(), 10)
+    assert wait_until(lambda: 'dihedral_amplitude=1.0 outside' in log.text(), 10)
     # Still in the trajectory mode with the old buffer: a valid chunk continues from 0.1 s.
     t0 = bad.latest_time()
     assert t0 == pytest.approx(0.1)
@@ -543,8 +564,8 @@ def test_bad_wing_kinematics_rejected_and_buffer_untouched(bad):
     assert bad.wait_state_at(0.2).status == FlightState.STATUS_OK
 
 
-def test_two_instances_do_not_interfere(harness, lock):
-    proc = start_sim('/other', 'mode:=lockstep')
+def test_two_instances_do_not_interfere(harness, lock, tmp_path):
+    proc = start_sim(tmp_path, '/other', 'mode:=lockstep')
     try:
         other = Instance(harness, '/other')
         other.wait_ready()
@@ -644,9 +665,9 @@ def _wait_all(futures, timeout_s: float) -> None:
 
 
 @pytest.mark.slow
-def test_fuzz_every_input_node_survives_and_never_publishes_non_finite(harness):
+def test_fuzz_every_input_node_survives_and_never_publishes_non_finite(harness, tmp_path):
     """>= 1000 malformed or random messages to each input while the node flies fast."""
-    proc = start_sim('/fuzz', 'mode:=fast', 'max_command_age_s:=100.0')
+    proc = start_sim(tmp_path, '/fuzz', 'mode:=fast', 'max_command_age_s:=100.0')
     rng = np.random.default_rng(2024)
     n = 1000
     try:

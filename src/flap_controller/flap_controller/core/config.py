@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
@@ -13,11 +14,27 @@ JOINTS_3: tuple[str, ...] = ('dihedral', 'inner_twist', 'outer_twist')
 JOINTS_6: tuple[str, ...] = tuple(f'{side}_{j}' for side in ('left', 'right') for j in JOINTS_3)
 
 
-def _check_range(name: str, value: float, lo: float, hi: float, *, lo_open: bool = False) -> None:
+def _check_range(name: str, value: Any, lo: float, hi: float, *, lo_open: bool = False,
+                 integer: bool = False) -> None:
+    """Raise ``ValueError`` naming ``name`` unless ``value`` is a number (an integer when
+    ``integer``; never a bool or a string) in the range ``[lo, hi]`` (``(lo, hi]``)."""
+    allowed = f'{"(" if lo_open else "["}{lo}, {hi}]'
+    if integer:
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+            raise ValueError(f'{name} must be an integer in {allowed}, got {value!r}')
+    elif isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f'{name} must be a number in {allowed}, got {value!r}')
     ok = math.isfinite(value) and (value > lo if lo_open else value >= lo) and value <= hi
     if not ok:
-        bracket = '(' if lo_open else '['
-        raise ValueError(f'{name}={value!r} outside the allowed range {bracket}{lo}, {hi}]')
+        raise ValueError(f'{name}={value!r} outside the allowed range {allowed}')
+
+
+def _check_kind(obj: Any, names: tuple[str, ...], kind: type, what: str) -> None:
+    """Raise ``ValueError`` naming the first of ``names`` whose value is not a ``kind``."""
+    for name in names:
+        value = getattr(obj, name)
+        if not isinstance(value, kind):
+            raise ValueError(f'{name} must be {what}, got {value!r}')
 
 
 @dataclass(frozen=True)
@@ -104,7 +121,9 @@ class ControllerConfig:
     warn_throttle_s: float = 2.0
 
     def __post_init__(self) -> None:
-        """Check every field against its allowed range (ValueError names the field)."""
+        """Check every field's type and range (ValueError names the field and the range)."""
+        _check_kind(self, ('model_path', 'speed_source'), str, 'a string')
+        _check_kind(self, ('six_joints', 'closed_loop'), bool, 'a bool (true or false)')
         _check_range('initial_speed_mps', self.initial_speed_mps, 0.0, 200.0)
         _check_range('zero_threshold_deg', self.zero_threshold_deg, 0.0, 10.0)
         _check_range('min_hold_s', self.min_hold_s, 0.0, 1.0, lo_open=True)
@@ -117,7 +136,7 @@ class ControllerConfig:
         _check_range('kp', self.kp, 0.0, 10.0)
         _check_range('ki', self.ki, 0.0, 10.0)
         _check_range('max_correction_mps', self.max_correction_mps, 0.0, 50.0)
-        _check_range('closed_loop_wingbeats', float(self.closed_loop_wingbeats), 1.0, 100.0)
+        _check_range('closed_loop_wingbeats', self.closed_loop_wingbeats, 1, 100, integer=True)
         _check_range('closed_loop_deadband_mps', self.closed_loop_deadband_mps, 0.0, 5.0)
         _check_range('warn_throttle_s', self.warn_throttle_s, 0.0, 3600.0)
         _check_range('ramp_step_mps', self.ramp_step_mps, 0.0, 50.0)
@@ -163,27 +182,38 @@ class RecorderConfig:
     discovery_period_s: float = 0.2
 
     def __post_init__(self) -> None:
-        """Check the fields."""
+        """Check every field's type and range (ValueError names the field and the range)."""
+        _check_kind(self, ('output',), str, 'a string')
+        topics = self.topics
+        if isinstance(topics, str) or not isinstance(topics, (tuple, list)) or not all(
+                isinstance(t, str) for t in topics):
+            raise ValueError(f'topics must be a list of strings, got {topics!r}')
         _check_range('split_period_s', self.split_period_s, 0.0, 3600.0, lo_open=True)
         _check_range('discovery_period_s', self.discovery_period_s, 0.01, 60.0)
-        object.__setattr__(self, 'topics', tuple(str(t) for t in self.topics if str(t)))
+        object.__setattr__(self, 'topics', tuple(t for t in topics if t))
 
 
 def from_mapping(cls: type, values: Mapping[str, Any]) -> Any:
-    """Build ``cls`` from a mapping, ignoring unknown keys; coerce ints/floats/tuples."""
+    """Build the config dataclass ``cls`` from a mapping (a ``ros__parameters`` block).
+
+    The one strict dialect of the controller package, as ``flap_sim.core.sim_config``: an
+    unknown key raises ``ValueError`` naming it and the known ones; nothing is converted
+    except an integer given for a float field (``kp: 1``) and a list for a tuple field, so a
+    bool, a string or a fraction where a number, an integer or a bool belongs is refused by
+    ``cls.__post_init__`` naming the field and the expected type and range.
+    """
+    known = [f.name for f in fields(cls)]
+    unknown = sorted(set(values) - set(known))
+    if unknown:
+        raise ValueError(f'unknown {cls.__name__} key(s): {", ".join(map(str, unknown))} '
+                         f'(known: {", ".join(known)})')
     kwargs: dict[str, Any] = {}
-    for f in fields(cls):
-        if f.name not in values:
-            continue
-        v = values[f.name]
-        default = getattr(cls, f.name, None)
-        if isinstance(default, bool):
-            v = bool(v)
-        elif isinstance(default, int):
-            v = int(v)
-        elif isinstance(default, float):
-            v = float(v)
-        elif isinstance(default, tuple):
-            v = tuple(v)
-        kwargs[f.name] = v
+    for name, value in values.items():
+        default = getattr(cls, name)
+        if (isinstance(default, float) and isinstance(value, int)
+                and not isinstance(value, bool)):
+            value = float(value)
+        elif isinstance(default, tuple) and isinstance(value, list):
+            value = tuple(value)
+        kwargs[name] = value
     return cls(**kwargs)
