@@ -60,9 +60,13 @@ if [ "$(cat "$VENV/.flap-packages" 2>/dev/null)" != "$s" ]; then
 fi
 # numba compiles the simulator kernels into its on-disk cache (__pycache__ beside the sources);
 # do it once here, after a core change, rather than in several node processes at once.
+# numba checks only the source file of the function it cached, not the files it inlined from
+# (kernel_physics.py, kernel_layout.py, vecmath.py), so after any core change the whole cache
+# is dropped and rebuilt.
 s=$(stamp src/flap_sim/flap_sim/core/*.py)
 if [ "$(cat "$VENV/.flap-kernels" 2>/dev/null)" != "$s" ]; then
-  say 'compiling the simulator kernels (numba; a few minutes the first time, then cached)'
+  say 'compiling the simulator kernels (numba; about two minutes, then cached)'
+  find src/flap_sim/flap_sim/core -name '*.nbi' -delete -o -name '*.nbc' -delete
   "$VENV/bin/python" -m flap_sim.core.warmup
   echo "$s" > "$VENV/.flap-kernels"
 fi

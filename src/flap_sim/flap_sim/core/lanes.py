@@ -1,7 +1,9 @@
 """Population-lane batch kernel: LANES individuals advanced together so the math runs in SIMD.
 
 The physics and the order of operations are those of ``scalar_kernel.py`` (and so of the
-reference ``dynamics.py``); only the data layout differs. Each worker keeps one flat work array
+reference ``dynamics.py``); only the data layout differs, and the pieces whose arithmetic does
+not depend on it (gait sinusoid, panel frame, tail air and force, the 3x3 solve) are the same
+inline functions of ``kernel_physics.py``. Each worker keeps one flat work array
 ``W`` of ``N_ROWS`` rows x ``LANES`` lanes (lane = individual, innermost and contiguous; every
 row offset a compile-time constant) and runs each piece of a stage as a loop over the lanes,
 which LLVM vectorizes. libm's atan2/exp/sin/cos would stop it, so ``vecmath`` replaces them
@@ -92,7 +94,6 @@ from flap_sim.core.kernel_layout import (
     P_CAY,
     P_CAZ,
     P_CDX,
-    P_CDY,
     P_CDZ,
     P_CX,
     P_CY,
@@ -101,16 +102,23 @@ from flap_sim.core.kernel_layout import (
     P_ESAY,
     P_ESAZ,
     P_ESDX,
-    P_ESDY,
     P_ESDZ,
     P_KC1,
     P_KN0,
     P_KN1,
     P_NX,
-    P_NY,
     P_NZ,
     P_QD,
     P_SIZE,
+)
+from flap_sim.core.kernel_physics import (
+    body_accelerations,
+    cross,
+    panel_frame,
+    sinusoid,
+    store_panel,
+    tail_air,
+    tail_force,
 )
 from flap_sim.core.scalar_kernel import _guard
 from flap_sim.core.vecmath import (
@@ -155,51 +163,19 @@ def _coefficients(alpha, sin_alpha, cos_alpha, a, a0, cd0, ki, stall, inv_scale)
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
-def _cross(ax, ay, az, bx, by, bz):  # noqa: ANN001, ANN202
-    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
-
-
-@numba.njit(cache=True, inline='always', error_model='numpy')
-def _panel_kin(W, kb, k, ln, w, t, esy, esz, esdy, esdz, sp, cp, phid, phidd, x_qc, half_c,
-               mom):  # noqa: ANN001, ANN202, E501
+def _panel_kin(W, kb, k, ln, w, t, sp, cp, phid, phidd, x_qc, half_c, mom):  # noqa: ANN001, ANN202, E501
     b = (kb + k * P_SIZE) * L + ln
     g_r, g_a, g_p = W[(R_G + 2 + 3 * k) * L + ln], W[(R_G + 3 + 3 * k) * L + ln], \
         W[(R_G + 4 + 3 * k) * L + ln]
     arg_k = w * t + 2.0 * math.pi * g_p
     s_k, c_k = vm.sin_cos(arg_k)
-    tw = g_r + g_a * s_k
-    twd = g_a * w * c_k
-    twdd = -g_a * w * w * s_k
-    st, ct = vm.sin_cos(tw)
-    cx, cy, cz = ct, -st * sp, st * cp
-    nx, ny, nz = -st, -ct * sp, ct * cp
-    ox, oy, oz = phid, -twd * esy, -twd * esz
-    odx, ody, odz = phidd, -twdd * esy - twd * esdy, -twdd * esz - twd * esdz
-    edx, edy, edz = _cross(ox, oy, oz, 0.0, esy, esz)
-    cdx, cdy, cdz = _cross(ox, oy, oz, cx, cy, cz)
-    t1x, t1y, t1z = _cross(odx, ody, odz, 0.0, esy, esz)
-    t2x, t2y, t2z = _cross(ox, oy, oz, edx, edy, edz)
-    eax, eay, eaz = t1x + t2x, t1y + t2y, t1z + t2z
-    t1x, t1y, t1z = _cross(odx, ody, odz, cx, cy, cz)
-    t2x, t2y, t2z = _cross(ox, oy, oz, cdx, cdy, cdz)
-    cax, cay, caz = t1x + t2x, t1y + t2y, t1z + t2z
-    W[b + P_CX * L], W[b + P_CY * L], W[b + P_CZ * L] = cx, cy, cz
-    W[b + P_NX * L], W[b + P_NY * L], W[b + P_NZ * L] = nx, ny, nz
-    W[b + P_ESDX * L], W[b + P_ESDY * L], W[b + P_ESDZ * L] = edx, edy, edz
-    W[b + P_CDX * L], W[b + P_CDY * L], W[b + P_CDZ * L] = cdx, cdy, cdz
-    W[b + P_ESAX * L], W[b + P_ESAY * L], W[b + P_ESAZ * L] = eax, eay, eaz
-    W[b + P_CAX * L], W[b + P_CAY * L], W[b + P_CAZ * L] = cax, cay, caz
-    px0, pz0 = x_qc - half_c * cx, -half_c * cz
-    W[b + P_AC0 * L] = px0 * cz - pz0 * cx
-    W[b + P_AC1 * L] = -esz * cx
-    W[b + P_AN0 * L] = px0 * nz - pz0 * nx
-    W[b + P_AN1 * L] = -esz * nx
-    W[b + P_KC1 * L] = edx * cx + edy * cy + edz * cz
-    W[b + P_KN0 * L] = -half_c * (cdx * nx + cdy * ny + cdz * nz)
-    W[b + P_KN1 * L] = edx * nx + edy * ny + edz * nz
-    W[b + P_BC0 * L], W[b + P_BC1 * L] = x_qc * cz, -esz * cx
-    W[b + P_BN0 * L], W[b + P_BN1 * L] = x_qc * nz, -esz * nx
-    W[b + P_QD * L] = twd
+    q_k, twd, twdd = sinusoid(g_a, w, s_k, c_k)
+    st, ct = vm.sin_cos(g_r + q_k)
+    f = panel_frame(st, ct, twd, twdd, sp, cp, phid, phidd, x_qc, half_c)
+    store_panel(W, b, L, f)
+    esz = sp
+    cx, cz, edx, edz, cdx, cdz = f[P_CX], f[P_CZ], f[P_ESDX], f[P_ESDZ], f[P_CDX], f[P_CDZ]
+    eax, eaz, cax, caz = f[P_ESAX], f[P_ESAZ], f[P_CAX], f[P_CAZ]
     o = k * N_MOM
     m0, ms, mx = mom[o], mom[o + 1], mom[o + 2]
     mss, msx, mxx = mom[o + 3], mom[o + 4], mom[o + 5]
@@ -254,16 +230,14 @@ def _kin(W, kb, cst, mom):  # noqa: ANN001, ANN202
         w = two_pi / W[(R_G + 1) * L + ln]
         arg = w * t
         s_arg, c_arg = vm.sin_cos(arg)
-        phi, phid, phidd = a_di * s_arg, a_di * w * c_arg, -a_di * w * w * s_arg
+        phi, phid, phidd = sinusoid(a_di, w, s_arg, c_arg)
         sp, cp = vm.sin_cos(phi)
-        esy, esz = cp, sp
-        esdy, esdz = -phid * sp, phid * cp
-        W[(kb + K_ESY) * L + ln], W[(kb + K_ESZ) * L + ln] = esy, esz
+        W[(kb + K_ESY) * L + ln], W[(kb + K_ESZ) * L + ln] = cp, sp
         W[(kb + K_QD0) * L + ln] = phid
         a1x, a1z, a2x, a2z, a3x, a3z, apd, apc, ain = _panel_kin(
-            W, kb, 0, ln, w, t, esy, esz, esdy, esdz, sp, cp, phid, phidd, x_qc, half_c, mom)
+            W, kb, 0, ln, w, t, sp, cp, phid, phidd, x_qc, half_c, mom)
         b1x, b1z, b2x, b2z, b3x, b3z, bpd, bpc, bin_ = _panel_kin(
-            W, kb, 1, ln, w, t, esy, esz, esdy, esdz, sp, cp, phid, phidd, x_qc, half_c, mom)
+            W, kb, 1, ln, w, t, sp, cp, phid, phidd, x_qc, half_c, mom)
         W[(kb + K_S1X) * L + ln] = s1x_b + a1x + b1x
         W[(kb + K_S1Z) * L + ln] = a1z + b1z
         W[(kb + K_S2X) * L + ln] = a2x + b2x
@@ -440,20 +414,15 @@ def _stage_post(W, ry, kb, rdy, cst, cit, sit):  # noqa: ANN001, ANN202
         u, w = W[R_U * L + ln], W[R_W * L + ln]
         thd = W[(ry + 5) * L + ln]
         eps = cst[C_DW] * W[(R_F + 3) * L + ln]
-        atx, atz = -u, -(w - thd * lt)
-        wct = atx * cit + atz * sit
-        wnt = -atx * sit + atz * cit
-        vt = math.sqrt(wct * wct + wnt * wnt)
+        wct, wnt, vt = tail_air(u, w, thd, lt, cit, sit)
         alpha_t = vm.atan2(wnt, -wct) - eps
         s_t, c_t = vm.sin_cos(alpha_t)
         cl_t, cd_t = _coefficients(alpha_t, s_t, c_t, cst[C_AT], 0.0, cst[C_CDT], cst[C_KIT],
                                    stall, inv_scale)
-        kt = 0.5 * rho * cst[C_ST] * vt
-        ftc = kt * (cl_t * wnt + cd_t * wct)
-        ftn = kt * (-cl_t * wct + cd_t * wnt)
+        ftx, ftz = tail_force(cl_t, cd_t, wct, wnt, 0.5 * rho * cst[C_ST] * vt, cit, sit)
         tok = vt > 0.0
-        ftx = ftc * cit - ftn * sit if tok else 0.0
-        ftz = ftc * sit + ftn * cit if tok else 0.0
+        ftx = ftx if tok else 0.0
+        ftz = ftz if tok else 0.0
         m_tail = -lt * ftz
         W[R_F * L + ln] = W[R_F * L + ln] + ftx + W[(R_F + 4) * L + ln]
         W[(R_F + 1) * L + ln] = W[(R_F + 1) * L + ln] + ftz + W[(R_F + 5) * L + ln]
@@ -463,13 +432,10 @@ def _stage_post(W, ry, kb, rdy, cst, cit, sit):  # noqa: ANN001, ANN202
         thd = W[(ry + 5) * L + ln]
         s1x, s1z = W[(kb + K_S1X) * L + ln], W[(kb + K_S1Z) * L + ln]
         fx, fz, m_o = W[R_F * L + ln], W[(R_F + 1) * L + ln], W[(R_F + 2) * L + ln]
-        r1 = fx + thd * thd * s1x + 2.0 * thd * W[(kb + K_S2Z) * L + ln] - W[(kb + K_S3X) * L + ln]
-        r2 = fz + thd * thd * s1z - 2.0 * thd * W[(kb + K_S2X) * L + ln] - W[(kb + K_S3Z) * L + ln]
-        r3 = m_o - 2.0 * thd * W[(kb + K_PDOT) * L + ln] - W[(kb + K_PCROSS) * L + ln]
-        schur = W[(kb + K_INERTIA) * L + ln] - (s1x * s1x + s1z * s1z) / m_tot
-        thdd = (r3 + (s1z * r1 - s1x * r2) / m_tot) / schur
-        ax_b = (r1 + s1z * thdd) / m_tot
-        az_b = (r2 - s1x * thdd) / m_tot
+        ax_b, az_b, thdd = body_accelerations(
+            fx, fz, m_o, thd, s1x, s1z, W[(kb + K_S2X) * L + ln], W[(kb + K_S2Z) * L + ln],
+            W[(kb + K_S3X) * L + ln], W[(kb + K_S3Z) * L + ln], W[(kb + K_PDOT) * L + ln],
+            W[(kb + K_PCROSS) * L + ln], W[(kb + K_INERTIA) * L + ln], m_tot)
         W[rdy * L + ln] = W[(ry + 3) * L + ln]
         W[(rdy + 1) * L + ln] = W[(ry + 4) * L + ln]
         W[(rdy + 2) * L + ln] = thd
@@ -527,8 +493,8 @@ def _panel_torque(W, k, ln, mom, x_qc, thd, thdd, ax_b, az_b, gx, gz, esy, esz):
         hs * f0z + hss * fsz + hsx * fxz
     axx, axy, axz = hx * f0x + hsx * fsx + hxx * fxx, hsx * fsy + hxx * fxy, \
         hx * f0z + hsx * fsz + hxx * fxz
-    t1x, t1y, t1z = _cross(0.0, esy, esz, asx, asy, asz)
-    t2x, t2y, t2z = _cross(cx, cy, cz, axx, axy, axz)
+    t1x, t1y, t1z = cross(0.0, esy, esz, asx, asy, asz)
+    t2x, t2y, t2z = cross(cx, cy, cz, axx, axy, axz)
     return t1x - t2x, t1y - t2y, t1z - t2z
 
 

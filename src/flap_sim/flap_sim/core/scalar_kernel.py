@@ -9,7 +9,8 @@ twist trigonometry is done once per panel, the mirrored wing is never computed (
 (where power is sampled), and all work buffers are allocated once per individual.
 
 It uses libm's atan2/exp/sin/cos exactly as the reference does. ``batch.py`` runs it when a
-trajectory is recorded; the buffer layouts are in ``kernel_layout.py``, shared with the
+trajectory is recorded; the layout-free pieces are in ``kernel_physics.py`` and the buffer
+layouts in ``kernel_layout.py``, both shared with the
 population-lane kernel (``lanes.py``); the step-by-step simulator's kernel (``step_kernel.py``)
 runs these same functions one step at a time.
 """
@@ -95,7 +96,6 @@ from flap_sim.core.kernel_layout import (
     P_CAY,
     P_CAZ,
     P_CDX,
-    P_CDY,
     P_CDZ,
     P_CX,
     P_CY,
@@ -104,25 +104,27 @@ from flap_sim.core.kernel_layout import (
     P_ESAY,
     P_ESAZ,
     P_ESDX,
-    P_ESDY,
     P_ESDZ,
     P_KC1,
     P_KN0,
     P_KN1,
     P_NX,
-    P_NY,
     P_NZ,
     P_QD,
     P_SIZE,
 )
+from flap_sim.core.kernel_physics import (
+    body_accelerations,
+    cross,
+    panel_frame,
+    sinusoid,
+    store_panel,
+    tail_air,
+    tail_force,
+)
 
 _coefficients = numba.njit(cache=True, inline='always')(section_coefficients)
 _guard = numba.njit(cache=True, inline='always')(guard_reason)
-
-@numba.njit(cache=True, inline='always')
-def _cross(ax, ay, az, bx, by, bz):  # noqa: ANN001, ANN202
-    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
-
 
 @numba.njit(cache=True)
 def _kinematics(genes, t, cst, pt_s, pt_xi, pt_m, pt_panel, kin):  # noqa: ANN001, ANN202
@@ -130,16 +132,13 @@ def _kinematics(genes, t, cst, pt_s, pt_xi, pt_m, pt_panel, kin):  # noqa: ANN00
     two_pi = 2.0 * math.pi
     w = two_pi / genes[1]
     arg = w * t
-    phi, phid, phidd = genes[0] * math.sin(arg), genes[0] * w * math.cos(arg), \
-        -genes[0] * w * w * math.sin(arg)
+    phi, phid, phidd = sinusoid(genes[0], w, math.sin(arg), math.cos(arg))
     arg_i = w * t + two_pi * genes[4]
     arg_e = w * t + two_pi * genes[7]
-    _joint_kinematics(phi, phid, phidd,
-                      genes[2] + genes[3] * math.sin(arg_i), genes[3] * w * math.cos(arg_i),
-                      -genes[3] * w * w * math.sin(arg_i),
-                      genes[5] + genes[6] * math.sin(arg_e), genes[6] * w * math.cos(arg_e),
-                      -genes[6] * w * w * math.sin(arg_e),
-                      cst, pt_s, pt_xi, pt_m, pt_panel, kin)
+    q_i, qd_i, qdd_i = sinusoid(genes[3], w, math.sin(arg_i), math.cos(arg_i))
+    q_e, qd_e, qdd_e = sinusoid(genes[6], w, math.sin(arg_e), math.cos(arg_e))
+    _joint_kinematics(phi, phid, phidd, genes[2] + q_i, qd_i, qdd_i, genes[5] + q_e, qd_e,
+                      qdd_e, cst, pt_s, pt_xi, pt_m, pt_panel, kin)
 
 
 @numba.njit(cache=True)
@@ -147,48 +146,15 @@ def _joint_kinematics(phi, phid, phidd, tw_i, twd_i, twdd_i, tw_e, twd_e, twdd_e
                       cst, pt_s, pt_xi, pt_m, pt_panel, kin):
     """Fill ``kin`` with every joint-only quantity of the joints (DI, TWi, TWe) q, qd, qdd."""
     cp, sp = math.cos(phi), math.sin(phi)
-    esy, esz = cp, sp
-    esdy, esdz = -phid * sp, phid * cp  # e_s_dot (x component 0)
-    kin[K_ESY], kin[K_ESZ] = esy, esz
+    esz = sp
+    kin[K_ESY], kin[K_ESZ] = cp, sp
     kin[K_QD0] = phid
     x_qc = cst[C_XQC]
     half_c = 0.5 * cst[C_CHORD]
     for k in range(2):
-        b = k * P_SIZE
         tw, twd, twdd = (tw_i, twd_i, twdd_i) if k == 0 else (tw_e, twd_e, twdd_e)
-        ct, st = math.cos(tw), math.sin(tw)
-        cx, cy, cz = ct, -st * sp, st * cp
-        nx, ny, nz = -st, -ct * sp, ct * cp
-        ox, oy, oz = phid, -twd * esy, -twd * esz  # Omega = phid x - twd e_s
-        odx, ody, odz = phidd, -twdd * esy - twd * esdy, -twdd * esz - twd * esdz
-        edx, edy, edz = _cross(ox, oy, oz, 0.0, esy, esz)  # = e_s_dot
-        cdx, cdy, cdz = _cross(ox, oy, oz, cx, cy, cz)
-        t1x, t1y, t1z = _cross(odx, ody, odz, 0.0, esy, esz)
-        t2x, t2y, t2z = _cross(ox, oy, oz, edx, edy, edz)
-        eax, eay, eaz = t1x + t2x, t1y + t2y, t1z + t2z
-        t1x, t1y, t1z = _cross(odx, ody, odz, cx, cy, cz)
-        t2x, t2y, t2z = _cross(ox, oy, oz, cdx, cdy, cdz)
-        cax, cay, caz = t1x + t2x, t1y + t2y, t1z + t2z
-        kin[b + P_CX], kin[b + P_CY], kin[b + P_CZ] = cx, cy, cz
-        kin[b + P_NX], kin[b + P_NY], kin[b + P_NZ] = nx, ny, nz
-        kin[b + P_ESDX], kin[b + P_ESDY], kin[b + P_ESDZ] = edx, edy, edz
-        kin[b + P_CDX], kin[b + P_CDY], kin[b + P_CDZ] = cdx, cdy, cdz
-        kin[b + P_ESAX], kin[b + P_ESAY], kin[b + P_ESAZ] = eax, eay, eaz
-        kin[b + P_CAX], kin[b + P_CAY], kin[b + P_CAZ] = cax, cay, caz
-        # 3/4-chord point p = r0 + s e_s - c/2 c_hat: A = p_x c_z - p_z c_x (pitch-rate term)
-        px0, pz0 = x_qc - half_c * cx, -half_c * cz
-        kin[b + P_AC0] = px0 * cz - pz0 * cx
-        kin[b + P_AC1] = -esz * cx
-        kin[b + P_AN0] = px0 * nz - pz0 * nx
-        kin[b + P_AN1] = -esz * nx
-        # joint velocity of that point, projected: s e_s_dot - c/2 c_dot
-        kin[b + P_KC1] = edx * cx + edy * cy + edz * cz
-        kin[b + P_KN0] = -half_c * (cdx * nx + cdy * ny + cdz * nz)
-        kin[b + P_KN1] = edx * nx + edy * ny + edz * nz
-        # quarter-chord point r0 + s e_s: moment arms
-        kin[b + P_BC0], kin[b + P_BC1] = x_qc * cz, -esz * cx
-        kin[b + P_BN0], kin[b + P_BN1] = x_qc * nz, -esz * nx
-        kin[b + P_QD] = twd
+        store_panel(kin, k * P_SIZE, 1, panel_frame(math.sin(tw), math.cos(tw), twd, twdd, sp,
+                                                    cp, phid, phidd, x_qc, half_c))
     s1x = cst[C_MB] * cst[C_XBC]
     s1z = s2x = s2z = s3x = s3z = pdot = pcross = 0.0
     inertia = 0.0
@@ -265,21 +231,14 @@ def _derivatives(y, kin, cst, st_s, st_w, st_panel, n_in, dy, acc, fc, fn):  # n
     cl_wing = (-w * fwx + u * fwz) / denom if denom > 0.0 else 0.0
     eps = cst[C_DW] * cl_wing
     lt = cst[C_LT]
-    atx, atz = -u, -(w - thd * lt)  # air at the tail point (-l_t, 0, 0)
     cit, sit = math.cos(cst[C_IT]), math.sin(cst[C_IT])
-    wct = atx * cit + atz * sit
-    wnt = -atx * sit + atz * cit
-    vt = math.sqrt(wct * wct + wnt * wnt)
+    wct, wnt, vt = tail_air(u, w, thd, lt, cit, sit)
     ftx = ftz = 0.0
     if vt > 0.0:
         alpha_t = math.atan2(wnt, -wct) - eps
         cl_t, cd_t = _coefficients(alpha_t, math.sin(alpha_t), math.cos(alpha_t), cst[C_AT],
                                    0.0, cst[C_CDT], cst[C_KIT], cst[C_STALL], cst[C_SCALE])
-        kt = 0.5 * rho * cst[C_ST] * vt
-        ftc = kt * (cl_t * wnt + cd_t * wct)
-        ftn = kt * (-cl_t * wct + cd_t * wnt)
-        ftx = ftc * cit - ftn * sit
-        ftz = ftc * sit + ftn * cit
+        ftx, ftz = tail_force(cl_t, cd_t, wct, wnt, 0.5 * rho * cst[C_ST] * vt, cit, sit)
     m_tail = -lt * ftz
     m_tot = cst[C_M]
     gx, gz = -g * sth, -g * cth
@@ -287,13 +246,9 @@ def _derivatives(y, kin, cst, st_s, st_w, st_panel, n_in, dy, acc, fc, fn):  # n
     fx = fwx + ffx + ftx + m_tot * gx
     fz = fwz + ffz + ftz + m_tot * gz
     m_o = mw + m_tail + (s1x * gz - s1z * gx)
-    r1 = fx + thd * thd * s1x + 2.0 * thd * kin[K_S2Z] - kin[K_S3X]
-    r2 = fz + thd * thd * s1z - 2.0 * thd * kin[K_S2X] - kin[K_S3Z]
-    r3 = m_o - 2.0 * thd * kin[K_PDOT] - kin[K_PCROSS]
-    schur = kin[K_INERTIA] - (s1x * s1x + s1z * s1z) / m_tot
-    thdd = (r3 + (s1z * r1 - s1x * r2) / m_tot) / schur
-    ax_b = (r1 + s1z * thdd) / m_tot
-    az_b = (r2 - s1x * thdd) / m_tot
+    ax_b, az_b, thdd = body_accelerations(fx, fz, m_o, thd, s1x, s1z, kin[K_S2X], kin[K_S2Z],
+                                          kin[K_S3X], kin[K_S3Z], kin[K_PDOT], kin[K_PCROSS],
+                                          kin[K_INERTIA], m_tot)
     dy[0], dy[1], dy[2] = vxw, vzw, thd
     dy[3] = cth * ax_b - sth * az_b
     dy[4] = sth * ax_b + cth * az_b
@@ -328,7 +283,7 @@ def _joint_power(y, kin, cst, st_s, st_panel, pt_s, pt_xi, pt_m, pt_panel, acc, 
         az = az_b + thdd * px - thd * thd * pz + 2.0 * thd * vx + s * kin[b + P_ESAZ] \
             - xi * kin[b + P_CAZ]
         fx, fy, fz = m * (ax - gx), m * ay, m * (az - gz)
-        cx_, cy_, cz_ = _cross(dx, dy_, dz, fx, fy, fz)
+        cx_, cy_, cz_ = cross(dx, dy_, dz, fx, fy, fz)
         if pt_panel[i] == 0:
             tx0 += cx_
             ty0 += cy_
@@ -428,10 +383,12 @@ def fly_batch_scalar(genes, theta0_rad, speed0_mps, n_steps, window_start_step, 
                 row = traj[ind, k // record_every]
                 row[0], row[1], row[2], row[3] = t, y[0], y[1], y[2]
                 row[4], row[5] = airspeed, alpha
-                row[6] = gi[0] * math.sin(2.0 * math.pi / gi[1] * t)
+                w_g = 2.0 * math.pi / gi[1]
+                row[6] = sinusoid(gi[0], w_g, math.sin(w_g * t), 1.0)[0]
                 for jj in range(2):
-                    row[7 + jj] = gi[2 + 3 * jj] + gi[3 + 3 * jj] * math.sin(
-                        2.0 * math.pi / gi[1] * t + 2.0 * math.pi * gi[4 + 3 * jj])
+                    arg_j = w_g * t + 2.0 * math.pi * gi[4 + 3 * jj]
+                    row[7 + jj] = gi[2 + 3 * jj] + sinusoid(gi[3 + 3 * jj], w_g, math.sin(arg_j),
+                                                            1.0)[0]
                 row[9], row[10] = ppos, pnet
             _rk4_rest(y, yt, k1, k2, k3, k4, acc, fc, fn, kin_b, kin_c, dt, cst, st_s, st_w,
                       st_panel, n_in)

@@ -21,6 +21,7 @@ from flap_sim.core.kernel_layout import (
     N_CONST,
     model_arrays,
 )
+from flap_sim.core.kernel_physics import sinusoid
 from flap_sim.core.scalar_kernel import (
     _derivatives,
     _guard,
@@ -184,9 +185,9 @@ def sim_fly_gait(work, model, imodel, steps0, genes, n, out, energy):  # noqa: A
         for m in range(3):  # joints at the step's start (for the snapshot), as joint_angles
             arg = w * t0 + (0.0 if m == 0 else two_pi * genes[1 + 3 * m])
             amp = genes[0] if m == 0 else genes[3 * m]
-            j[m] = (0.0 if m == 0 else genes[3 * m - 1]) + amp * math.sin(arg)
-            j[3 + m] = amp * w * math.cos(arg)
-            j[6 + m] = -amp * w * w * math.sin(arg)
+            q, qd, qdd = sinusoid(amp, w, math.sin(arg), math.cos(arg))
+            j[m] = (0.0 if m == 0 else genes[3 * m - 1]) + q
+            j[3 + m], j[6 + m] = qd, qdd
         work[W_T0, 0] = t0
         _kinematics(genes, t0, cst, pt_s, pt_xi, pt_m, pt_panel, work[W_KA])
         _kinematics(genes, t0 + 0.5 * dt, cst, pt_s, pt_xi, pt_m, pt_panel, work[W_KB])
