@@ -1,12 +1,15 @@
 """Quasi-steady section polar: attached-flow line blended smoothly into the flat plate.
 
-Plain-math scalar functions: the reference model calls them as they are, the batch engine
-compiles the very same source with numba, so both share one definition of the aerodynamics.
+Plain-math scalar functions: the reference model calls them as they are, the batch engines
+compile the very same source with numba (``blended_polar`` is registered as jittable, so the
+lane kernel inlines it too), so all share one definition of the aerodynamics.
 """
 
 from __future__ import annotations
 
 import math
+
+from numba.extending import register_jitable
 
 
 def stall_scale_rad(stall_width_rad: float) -> float:
@@ -31,9 +34,25 @@ def section_coefficients(alpha_rad: float, sin_alpha: float, cos_alpha: float,
     -------
     (C_L, C_D)
     """
+    sigma = 1.0 / (1.0 + math.exp(-(abs(alpha_rad) - stall_angle_rad) / stall_scale))
+    return blended_polar(alpha_rad, sin_alpha, cos_alpha, lift_slope_per_rad,
+                         zero_lift_angle_rad, profile_drag, induced_factor, sigma)
+
+
+@register_jitable(inline='always')
+def blended_polar(alpha_rad: float, sin_alpha: float, cos_alpha: float,
+                  lift_slope_per_rad: float, zero_lift_angle_rad: float, profile_drag: float,
+                  induced_factor: float, sigma: float) -> tuple[float, float]:
+    """(C_L, C_D) of ``section_coefficients`` for a given stall blend weight ``sigma``.
+
+    Every kernel evaluates the polar with this one function, the lane kernel with its own
+    vectorizable exp for sigma, in float64 or in float32: it holds no literal constant (2 x is
+    written x + x, the same bits), so float32 arguments keep it in float32.
+    """
     cl_lin = lift_slope_per_rad * (alpha_rad - zero_lift_angle_rad)
     cd_lin = profile_drag + induced_factor * cl_lin * cl_lin
-    cl_plate = 2.0 * sin_alpha * cos_alpha
-    cd_plate = profile_drag + 2.0 * sin_alpha * sin_alpha
-    sigma = 1.0 / (1.0 + math.exp(-(abs(alpha_rad) - stall_angle_rad) / stall_scale))
+    sin_cos = sin_alpha * cos_alpha
+    sin_sq = sin_alpha * sin_alpha
+    cl_plate = sin_cos + sin_cos
+    cd_plate = profile_drag + (sin_sq + sin_sq)
     return (cl_lin + sigma * (cl_plate - cl_lin), cd_lin + sigma * (cd_plate - cd_lin))

@@ -23,6 +23,7 @@ import numba
 import numpy as np
 
 from flap_sim.core import vecmath as vm
+from flap_sim.core.aero import blended_polar
 from flap_sim.core.evaluation import (
     RAW_DEV_ALL,
     RAW_DEV_WINDOW,
@@ -129,7 +130,7 @@ from flap_sim.core.vecmath import (
 #: Individuals per worker advanced together (a multiple of the widest SIMD vector).
 LANES = 16
 L = LANES
-_F0, _F1, _F2 = np.float32(0.0), np.float32(1.0), np.float32(2.0)
+_F0, _F1 = np.float32(0.0), np.float32(1.0)
 
 # rows of the work array
 R_G = 0  # 8 genes
@@ -153,13 +154,9 @@ N_ROWS = R_F + 7
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
 def _coefficients(alpha, sin_alpha, cos_alpha, a, a0, cd0, ki, stall, inv_scale):  # noqa: ANN001, ANN202, E501
-    """``aero.section_coefficients`` term for term, with the vectorizable exp and 1 / scale."""
-    cl_lin = a * (alpha - a0)
-    cd_lin = cd0 + ki * cl_lin * cl_lin
-    cl_plate = 2.0 * sin_alpha * cos_alpha
-    cd_plate = cd0 + 2.0 * sin_alpha * sin_alpha
+    """``aero.section_coefficients`` with the vectorizable exp and 1 / scale."""
     sigma = 1.0 / (1.0 + vm.exp(-(abs(alpha) - stall) * inv_scale))
-    return (cl_lin + sigma * (cl_plate - cl_lin), cd_lin + sigma * (cd_plate - cd_lin))
+    return blended_polar(alpha, sin_alpha, cos_alpha, a, a0, cd0, ki, sigma)
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
@@ -266,12 +263,8 @@ def _panel_air(W, kb, k, ln, u, w, thd):  # noqa: ANN001, ANN202
 @numba.njit(cache=True, inline='always', error_model='numpy')
 def _coefficients_f32(alpha, sin_alpha, cos_alpha, a, a0, cd0, ki, stall, inv_scale):  # noqa: ANN001, ANN202, E501
     """``_coefficients`` in float32 (every argument a float32)."""
-    cl_lin = a * (alpha - a0)
-    cd_lin = cd0 + ki * cl_lin * cl_lin
-    cl_plate = _F2 * sin_alpha * cos_alpha
-    cd_plate = cd0 + _F2 * sin_alpha * sin_alpha
     sigma = _F1 / (_F1 + vm.exp_f32(-(abs(alpha) - stall) * inv_scale))
-    return (cl_lin + sigma * (cl_plate - cl_lin), cd_lin + sigma * (cd_plate - cd_lin))
+    return blended_polar(alpha, sin_alpha, cos_alpha, a, a0, cd0, ki, sigma)  # type: ignore[arg-type]
 
 
 @numba.njit(cache=True, error_model='numpy')
