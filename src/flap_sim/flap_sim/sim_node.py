@@ -61,7 +61,12 @@ from flap_sim import convert
 from flap_sim.core.aircraft import load_aircraft
 from flap_sim.core.evaluation import INVALID_BASE
 from flap_sim.core.kinematics import joint_angles
-from flap_sim.core.protocol import STATUS_INVALID, EvaluationProtocol, EvaluationResult
+from flap_sim.core.protocol import (
+    INITIAL_SPEED_RANGE_MPS,
+    STATUS_INVALID,
+    EvaluationProtocol,
+    EvaluationResult,
+)
 from flap_sim.core.sim_config import (
     DESCRIPTIONS,
     FIELD_NAMES,
@@ -331,9 +336,11 @@ class SimNode(Node):
         """Back to the initial condition at t = 0 (optionally another initial speed)."""
         speed = request.initial_speed if request.initial_speed != 0.0 else (
             self.config.initial_speed_mps)
-        if not (math.isfinite(speed) and 3.0 <= speed <= 40.0):
+        lo, hi = INITIAL_SPEED_RANGE_MPS
+        if not (math.isfinite(speed) and lo <= speed <= hi):
             response.success = False
-            response.message = f'initial_speed={speed!r} outside the allowed range [3, 40] m/s'
+            response.message = (f'initial_speed={speed!r} outside the allowed range '
+                                f'[{lo:g}, {hi:g}] m/s')
             return response
         self.sim.reset(float(speed))
         self.buffer.reset(0.0)

@@ -15,9 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from flap_controller.core.switching import KinematicsSwitcher
+from flap_sim.core.sim_config import DIHEDRAL_LIMIT_RAD, TWIST_LIMIT_RAD
 
 #: Joint envelope of the simulator (DI +-45 deg, twists +-67.5 deg): positions are clipped to it.
-JOINT_LIMIT_RAD = np.array([math.radians(45.0), math.radians(67.5), math.radians(67.5)])
+JOINT_LIMIT_RAD = np.array([DIHEDRAL_LIMIT_RAD, TWIST_LIMIT_RAD, TWIST_LIMIT_RAD])
 
 
 @dataclass(frozen=True)

@@ -44,6 +44,7 @@ from flap_optimizer.innovization.baseline import (
 )
 from flap_optimizer.innovization.runs import read_front_csv
 from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER, GENE_NAMES
+from flap_sim.core.protocol import INITIAL_SPEED_RANGE_MPS
 
 LOG = logging.getLogger(__name__)
 
@@ -66,7 +67,8 @@ class ExtendSettings:
 
     def __post_init__(self) -> None:
         """Validate every field (the message names the field and its allowed range)."""
-        checks = (('low_mps', self.low_mps, 3.0, 40.0), ('high_mps', self.high_mps, 3.0, 40.0),
+        lo, hi = INITIAL_SPEED_RANGE_MPS
+        checks = (('low_mps', self.low_mps, lo, hi), ('high_mps', self.high_mps, lo, hi),
                   ('step_mps', self.step_mps, 0.05, 10.0),
                   ('tolerance_mps', self.tolerance_mps, 0.01, 5.0),
                   ('spread', self.spread, 0.0, 0.5))
@@ -202,10 +204,11 @@ def extend_front(front_csv: Path, out_dir: Path, evaluator: Evaluator,
         experiment, targets = walk
         if experiment not in ('max_speed', 'min_speed'):
             raise ValueError(f'experiment={experiment!r} not one of max_speed, min_speed')
-        bad = [t for t in targets if not (math.isfinite(t) and 3.0 <= t <= 40.0)]
+        lo, hi = INITIAL_SPEED_RANGE_MPS
+        bad = [t for t in targets if not (math.isfinite(t) and lo <= t <= hi)]
         if not targets or bad:
             raise ValueError(f'targets {list(targets)}: need at least one, each within the '
-                             'allowed range [3, 40] m/s')
+                             f'allowed range [{lo:g}, {hi:g}] m/s')
         up, down = (list(targets), []) if experiment == 'max_speed' else ([], list(targets))
     LOG.info('front %.2f-%.2f m/s; targets above %s, below %s', speed.min(), speed.max(), up,
              down)

@@ -12,6 +12,10 @@ STATUS_NOT_LEVEL = 'not_level'
 STATUS_INVALID = 'invalid'
 STATUSES = (STATUS_OK, STATUS_NOT_LEVEL, STATUS_INVALID)
 
+#: Initial (and target) speeds the protocol, the simulator's reset and the front extension
+#: accept [m/s]: the default airspeed guards' band.
+INITIAL_SPEED_RANGE_MPS = (3.0, 40.0)
+
 
 @dataclass(frozen=True)
 class EvaluationProtocol:
@@ -35,7 +39,7 @@ class EvaluationProtocol:
         _check_range('duration_s', self.duration_s, 0.1, 3600.0)
         _check_range('window_s', self.window_s, 0.01, self.duration_s)
         _check_range('dt_s', self.dt_s, 1e-5, 1e-2)
-        _check_range('initial_speed_mps', self.initial_speed_mps, 3.0, 40.0)
+        _check_range('initial_speed_mps', self.initial_speed_mps, *INITIAL_SPEED_RANGE_MPS)
         _check_range('altitude_band_m', self.altitude_band_m, 0.0, 1000.0)
         _check_range('max_pitch_rad', self.max_pitch_rad, 0.01, math.pi)
         _check_range('min_airspeed_mps', self.min_airspeed_mps, 0.0, self.max_airspeed_mps)

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER
+from flap_sim.core.protocol import INITIAL_SPEED_RANGE_MPS
 
 #: Timing modes: wall-clock paced, as fast as possible, or advancing only while commanded.
 MODES: tuple[str, ...] = ('realtime', 'fast', 'lockstep')
@@ -22,7 +23,7 @@ TWIST_LIMIT_RAD = float(max(abs(DESIGN_LOWER[2]), DESIGN_UPPER[2]) + DESIGN_UPPE
 RANGES: dict[str, tuple[float, float]] = {
     'real_time_factor': (0.01, 100.0),
     'dt_s': (1e-5, 1e-2),
-    'initial_speed_mps': (3.0, 40.0),
+    'initial_speed_mps': INITIAL_SPEED_RANGE_MPS,
     'state_rate_hz': (1.0, 1000.0),
     'clock_rate_hz': (1.0, 1000.0),
     'update_rate_hz': (1.0, 1000.0),

@@ -22,7 +22,12 @@ from flap_sim.core.dynamics import Loads, derivatives, evaluate_loads, model_par
 from flap_sim.core.evaluation import REASON_NONE, REASON_TEXT, guard_reason
 from flap_sim.core.integrator import rk4_step
 from flap_sim.core.kinematics import joint_angles
-from flap_sim.core.protocol import STATUS_INVALID, STATUS_OK, EvaluationProtocol
+from flap_sim.core.protocol import (
+    INITIAL_SPEED_RANGE_MPS,
+    STATUS_INVALID,
+    STATUS_OK,
+    EvaluationProtocol,
+)
 from flap_sim.core.step_kernel import (
     W_J,
     W_T0,
@@ -119,8 +124,10 @@ class Simulator:
     def reset(self, initial_speed_mps: float | None = None) -> Snapshot:
         """Restart at the protocol's initial condition (optionally another speed)."""
         speed = self.protocol.initial_speed_mps if initial_speed_mps is None else initial_speed_mps
-        if not 3.0 <= speed <= 40.0:
-            raise ValueError(f'initial_speed_mps={speed!r} outside the allowed range [3, 40]')
+        lo, hi = INITIAL_SPEED_RANGE_MPS
+        if not lo <= speed <= hi:
+            raise ValueError(f'initial_speed_mps={speed!r} outside the allowed range '
+                             f'[{lo:g}, {hi:g}]')
         self.t_s = 0.0
         self.steps = 0
         self._work[:] = 0.0
