@@ -248,7 +248,8 @@ def _kin(W, kb, cst, mom):  # noqa: ANN001, ANN202
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
 def _panel_air(W, kb, k, ln, u, w, thd):  # noqa: ANN001, ANN202
-    """Air velocity coefficients (a + s b) of panel ``k`` in lane ``ln``; zero its sums."""
+    """Air velocity coefficients (a + s b) of panel ``k`` in lane ``ln`` (``_strips`` then
+    writes the panel's force sums whole)."""
     b = (kb + k * P_SIZE) * L + ln
     rp = (R_PAN + 4 * k) * L + ln
     cx, cz, nx, nz = W[b + P_CX * L], W[b + P_CZ * L], W[b + P_NX * L], W[b + P_NZ * L]
@@ -256,8 +257,6 @@ def _panel_air(W, kb, k, ln, u, w, thd):  # noqa: ANN001, ANN202
     W[rp + L] = -(thd * W[b + P_AC1 * L] + W[b + P_KC1 * L])
     W[rp + 2 * L] = -(u * nx + w * nz + thd * W[b + P_AN0 * L] + W[b + P_KN0 * L])
     W[rp + 3 * L] = -(thd * W[b + P_AN1 * L] + W[b + P_KN1 * L])
-    rs = (R_SUM + 4 * k) * L + ln
-    W[rs], W[rs + L], W[rs + 2 * L], W[rs + 3 * L] = 0.0, 0.0, 0.0, 0.0
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
@@ -286,6 +285,26 @@ def _strips(W, n_in, half_rho_c, cst, st_s, st_w, single, S, D):  # noqa: ANN001
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
+def _gather_panel(W, rp, pan, ac):  # noqa: ANN001, ANN202
+    """Copy a panel's four air-velocity rows (from W row ``rp / L``) into ``pan`` (in its
+    dtype) and zero the sums ``ac``: the scratch block of ``_strips_f64``/``_strips_f32``."""
+    for ln in range(L):
+        for m in range(4):
+            pan[m, ln] = W[rp + m * L + ln]
+            ac[m, ln] = 0
+    return
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _scatter_sums(W, rs, ac):  # noqa: ANN001, ANN202
+    """Write a scratch block's four force sums to W from row ``rs / L`` on (as float64)."""
+    for ln in range(L):
+        for m in range(4):
+            W[rs + m * L + ln] = ac[m, ln]
+    return
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
 def _strips_f64(W, k, j0, j1, half_rho_c, cst, st_s, st_w, D):  # noqa: ANN001, ANN202
     """``_strips`` in float64: the panel's coefficients in rows 4..7 of ``D``, its sums (from
     zero, strip by strip, as a W row would hold them) in rows 0..3, written to W at the end."""
@@ -294,10 +313,7 @@ def _strips_f64(W, k, j0, j1, half_rho_c, cst, st_s, st_w, D):  # noqa: ANN001, 
     rp = (R_PAN + 4 * k) * L
     rs = (R_SUM + 4 * k) * L
     ac, pan = D[:4], D[4:]
-    for ln in range(L):
-        for m in range(4):
-            pan[m, ln] = W[rp + m * L + ln]
-            ac[m, ln] = 0.0
+    _gather_panel(W, rp, pan, ac)
     for j in range(j0, j1):
         s = st_s[j]
         hw = half_rho_c * st_w[j]
@@ -316,9 +332,7 @@ def _strips_f64(W, k, j0, j1, half_rho_c, cst, st_s, st_w, D):  # noqa: ANN001, 
             ac[1, ln] += f_n
             ac[2, ln] += s * f_c
             ac[3, ln] += s * f_n
-    for ln in range(L):
-        for m in range(4):
-            W[rs + m * L + ln] = ac[m, ln]
+    _scatter_sums(W, rs, ac)
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
@@ -335,10 +349,7 @@ def _strips_f32(W, k, j0, j1, half_rho_c, cst, st_s, st_w, S):  # noqa: ANN001, 
     rp = (R_PAN + 4 * k) * L
     rs = (R_SUM + 4 * k) * L
     ac, pan = S[:4], S[4:]
-    for ln in range(L):
-        for m in range(4):
-            pan[m, ln] = np.float32(W[rp + m * L + ln])
-            ac[m, ln] = _F0
+    _gather_panel(W, rp, pan, ac)
     for j in range(j0, j1):
         fs = np.float32(st_s[j])
         fhw = np.float32(half_rho_c * st_w[j])
@@ -358,9 +369,7 @@ def _strips_f32(W, k, j0, j1, half_rho_c, cst, st_s, st_w, S):  # noqa: ANN001, 
             ac[1, ln] += f_n
             ac[2, ln] += fs * f_c
             ac[3, ln] += fs * f_n
-    for ln in range(L):
-        for m in range(4):
-            W[rs + m * L + ln] = np.float64(ac[m, ln])
+    _scatter_sums(W, rs, ac)
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
