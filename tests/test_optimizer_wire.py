@@ -48,7 +48,7 @@ def _stop(procs):
 @pytest.mark.ros
 @pytest.mark.slow
 def test_bad_answers_are_instance_failures_and_their_chunks_are_redispatched(tmp_path, caplog):
-    from flap_optimizer.ros_backend import run_with_ros
+    from flap_optimizer.ros_session import run_with_ros
     from flap_sim.orchestrator import NodeProcess, ros_environment
 
     root = f'/wire{os.getpid()}'

@@ -74,7 +74,9 @@ def bench_ros(genes: np.ndarray, protocol: EvaluationProtocol, instances: int,
               repeats: int) -> float:
     import rclpy
 
-    from flap_optimizer.ros_backend import RosBackend, Session, prepare_ros_environment
+    from flap_optimizer.ros_backend import RosBackend
+    from flap_optimizer.ros_environment import prepare_ros_environment
+    from flap_optimizer.ros_session import Session
 
     prepare_ros_environment()
     rclpy.init()

@@ -1,9 +1,10 @@
 """``flap optimize`` and ``flap resume``: NSGA-II gait searches from an experiment spec.
 
 ``--backend ros`` (the default) runs the optimizer node in this process: it starts N headless
-``sim`` instances (or uses running ones, ``--instances-namespaces``), sends each generation as
-EvaluateKinematics goals and publishes /optimizer/generation live. ``--backend local`` evaluates
-in-process with ``evaluate_batch`` (no ROS). Both give identical results for one seed.
+``sim`` instances (or uses running ones, ``--instances-namespaces``, plus ``--instances N`` it
+starts beside them), sends each generation as EvaluateKinematics goals and publishes
+/optimizer/generation live. ``--backend local`` evaluates in-process with ``evaluate_batch``
+(no ROS). Both give identical results for one seed.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -23,9 +25,13 @@ LOG = logging.getLogger(__name__)
 
 def _add_backend_args(p: argparse.ArgumentParser) -> None:
     p.add_argument('--backend', choices=BACKENDS, help='evaluation backend (default: config, ros)')
-    p.add_argument('--instances', type=int, help='sim instances / local threads (0 = cores)')
+    p.add_argument('--instances', type=int,
+                   help='sim instances to start / local threads (0 = cores); with '
+                        '--instances-namespaces: instances started beside the running ones '
+                        "(default 0, the spec's evaluation.instances is not used)")
     p.add_argument('--instances-namespaces', metavar='NS,NS',
-                   help='use already running sim instances, e.g. /sim0,/sim1')
+                   help='use already running sim instances, e.g. /sim0,/sim1 (with '
+                        '--instances N, N more are started and the run uses all of them)')
     p.add_argument('--server-wait', type=float, metavar='S',
                    help='seconds a running instance may take to be found (default: config, '
                         '10; evaluation.server_wait_s)')
@@ -44,6 +50,11 @@ def register_optimize(subparsers: Any) -> None:
     p.add_argument('--generations', type=int, help='generations')
     p.add_argument('--seed', type=int, help='master seed')
     p.add_argument('--experiments', help=f'comma-separated subset of {",".join(EXPERIMENTS)}')
+    p.add_argument('--seed-gaits', metavar='CSV',
+                   help="gaits (front.csv columns, e.g. flap families' families.csv) that open "
+                        "the runs' initial populations (implies initial_population: seeded)")
+    p.add_argument('--seed-experiments', metavar='EXPERIMENT,...',
+                   help='only these experiments start from --seed-gaits (default: all)')
     p.set_defaults(func=optimize)
 
 
@@ -80,7 +91,14 @@ def optimize(args: argparse.Namespace) -> int:
         algorithm__population=args.population, algorithm__generations=args.generations,
         runs__runs=args.runs, runs__master_seed=args.seed, runs__experiments=experiments,
         **_evaluation_overrides(args))
-    return execute(config, Path(args.out), resume=False, namespaces=_namespaces(args))
+    if args.seed_gaits:
+        config = config.with_overrides(algorithm__initial_population='seeded',
+                                       algorithm__seed_gaits=str(args.seed_gaits))
+    if args.seed_experiments:
+        config = config.with_overrides(algorithm__seed_experiments=tuple(
+            e.strip() for e in args.seed_experiments.split(',') if e.strip()))
+    return execute(config, Path(args.out), resume=False, namespaces=_namespaces(args),
+                   instances=args.instances)
 
 
 def resume(args: argparse.Namespace) -> int:
@@ -89,22 +107,36 @@ def resume(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     config = read_spec(out).with_overrides(**_evaluation_overrides(args))
-    return execute(config, out, resume=True, namespaces=_namespaces(args))
+    return execute(config, out, resume=True, namespaces=_namespaces(args),
+                   instances=args.instances)
 
 
 def execute(config: ExperimentConfig, out: Path, *, resume: bool,
-            namespaces: list[str] | None = None) -> int:
+            namespaces: list[str] | None = None, instances: int | None = None) -> int:
     """Run (or resume) with the configured backend; print a summary per run.
 
-    Ctrl-C (or SIGTERM) stops the run between generations' records: exit code 130 and the
-    command that resumes it. A backend that cannot start (a sim instance not found): one line,
-    exit code 1."""
+    ``instances`` (``--instances``) with ``namespaces``: sim instances the ros backend starts
+    beside the running ones (None = 0); without, the configured ``evaluation.instances``.
+
+    SIGINT or SIGTERM set a stop flag (``stop_on_signals``, the one interruption idiom): the
+    run stops after its last finished generation (the ros backend stops dispatching at once),
+    the sim instances it started are stopped, exit code 130 and the command that resumes it.
+    A backend that cannot start (a sim instance not found): one line, exit code 1."""
+    from flap_optimizer.core.runner import Interrupted
+    from flap_sim.orchestrator import stop_on_signals
+
+    stop = threading.Event()
     try:
-        summaries = _run_backend(config, out, resume, namespaces)
+        with stop_on_signals(stop):
+            summaries = _run_backend(config, out, resume, namespaces, stop,
+                                     instances if namespaces else None)
+            if stop.is_set():
+                raise Interrupted('stop requested')
     except BackendUnavailable as err:
         print(f'flap: error: {err}', file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
+    # KeyboardInterrupt: Ctrl-C before the handlers above were installed (Python's default)
+    except (Interrupted, KeyboardInterrupt):
         print(f'interrupted: every finished generation is checkpointed; continue with: '
               f'flap resume {out}', file=sys.stderr)
         return 130
@@ -118,7 +150,8 @@ def execute(config: ExperimentConfig, out: Path, *, resume: bool,
 
 
 def _run_backend(config: ExperimentConfig, out: Path, resume: bool,
-                 namespaces: list[str] | None) -> list[RunSummary]:
+                 namespaces: list[str] | None, stop: threading.Event,
+                 instances: int | None = None) -> list[RunSummary]:
     from flap_optimizer.bag import write_generation_bag
     from flap_optimizer.core.experiment import run_all
 
@@ -131,7 +164,7 @@ def _run_backend(config: ExperimentConfig, out: Path, resume: bool,
                                         config.aircraft)
         try:
             summaries = run_all(config, out, backend, resume=resume,
-                                bag_writer=write_generation_bag)
+                                should_stop=stop.is_set, bag_writer=write_generation_bag)
         finally:
             backend.close()
     else:
@@ -139,7 +172,8 @@ def _run_backend(config: ExperimentConfig, out: Path, resume: bool,
             from flap_optimizer.core.experiment import check_resumable
 
             check_resumable(config, out)
-        from flap_optimizer.ros_backend import run_with_ros
+        from flap_optimizer.ros_session import run_with_ros
 
-        summaries = run_with_ros(config, out, resume=resume, namespaces=namespaces)
+        summaries = run_with_ros(config, out, resume=resume, namespaces=namespaces,
+                                 instances=instances, stop=stop)
     return summaries

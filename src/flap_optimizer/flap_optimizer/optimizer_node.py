@@ -5,13 +5,14 @@ Parameters: ``config_file`` (experiment spec YAML; required unless ``resume``), 
 to start, 0 = one per core), ``instances_namespaces`` (use running instances instead, e.g.
 ``['/sim0', '/sim1']``), and overrides ``population``, ``generations``, ``runs``,
 ``master_seed``, ``server_wait_s`` (0 = keep the spec's). Publishes flap_msgs/Generation on
-/optimizer/generation. Exits when every run is done (or on SIGINT, after the last
-checkpointed generation; resume continues from there).
+/optimizer/generation. Exits when every run is done (or on SIGINT/SIGTERM, which set a
+stop flag: after the last checkpointed generation, exit code 130; resume continues from there).
 """
 
 from __future__ import annotations
 
 import sys
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -22,11 +23,14 @@ from rclpy.node import Node
 from flap_optimizer.core.backend import BackendUnavailable
 from flap_optimizer.core.config import ExperimentConfig, load_config
 from flap_optimizer.core.experiment import read_spec
-from flap_optimizer.ros_backend import init_interruptible, prepare_ros_environment, run_session
+from flap_optimizer.core.runner import Interrupted
+from flap_optimizer.ros_environment import prepare_ros_environment
+from flap_optimizer.ros_session import init_without_signal_handlers, run_session
+from flap_sim.orchestrator import stop_on_signals
 
 
 class OptimizerNode(Node):
-    """Declares and validates the parameters; the run loop is ``ros_backend.run_session``."""
+    """Declares and validates the parameters; the run loop is ``ros_session.run_session``."""
 
     def __init__(self) -> None:
         super().__init__('optimizer')
@@ -72,19 +76,21 @@ def main(args: Sequence[str] | None = None) -> int:
     except ValueError as err:
         print(f'optimizer: {err}', file=sys.stderr)
         return 2
-    init_interruptible(list(args) if args is not None else None)
+    init_without_signal_handlers(list(args) if args is not None else None)
     node: OptimizerNode | None = None
     code = 0
+    stop = threading.Event()
     try:
-        node = OptimizerNode()
-        if note:
-            node.get_logger().info(note)
-        summaries = run_session(node, node.config, node.out_dir, resume=node.resume,
-                                namespaces=node.namespaces)
-        for s in summaries:
-            node.get_logger().info(f'{s.directory}: {s.generations} generations, '
-                                   f'HV {s.hypervolume:.5f}')
-    except (KeyboardInterrupt, ExternalShutdownException):
+        with stop_on_signals(stop):  # SIGINT/SIGTERM set the flag the run loop checks
+            node = OptimizerNode()
+            if note:
+                node.get_logger().info(note)
+            summaries = run_session(node, node.config, node.out_dir, resume=node.resume,
+                                    namespaces=node.namespaces, stop=stop)
+            for s in summaries:
+                node.get_logger().info(f'{s.directory}: {s.generations} generations, '
+                                       f'HV {s.hypervolume:.5f}')
+    except (Interrupted, KeyboardInterrupt, ExternalShutdownException):
         out = node.out_dir if node is not None else '?'
         rclpy.logging.get_logger('optimizer').warning(
             f'interrupted; finished generations are checkpointed: resume with resume:=true '

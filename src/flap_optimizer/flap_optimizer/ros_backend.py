@@ -7,8 +7,16 @@ than the goal's, a non-finite number, an unknown status: ``convert.results_from_
 back at the head of the queue for another instance; the failed instance is retired for the rest
 of the session. Results are stored by index, so each individual is evaluated into the archive
 exactly once, with the instance that produced it. Instances are started by the optimizer
-(``flap_sim.orchestrator.NodeProcess``, namespaces ``/flap_<pid>/sim<i>``) or are already
-running (``namespaces``).
+(``flap_sim.orchestrator.NodeProcess``, namespaces ``/flap_<pid>/sim<i>``), are already
+running (``namespaces``), or both in one run (``namespaces`` and ``instances`` > 0). A failed
+instance the optimizer started is replaced by a new one (the next ``sim<i>``; it takes chunks
+once its action server has answered a probe goal), at most ``retries`` times per instance
+started at first; an instance already running is not replaced.
+Managed instances get SIGTERM from the kernel if the optimizer dies, even by SIGKILL.
+
+Interruption: the stop flag (``flap_sim.orchestrator.stop_on_signals``, set by SIGINT/SIGTERM)
+is checked between generations (the run stops after its last checkpoint) and in every wait of
+this module (``Interrupted`` is raised there, never from a signal handler).
 """
 
 from __future__ import annotations
@@ -23,35 +31,27 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import rclpy
 from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from flap_msgs.action import EvaluateKinematics
-from flap_msgs.msg import Generation
 from flap_optimizer.convert import (
     BadAnswer,
-    generation_to_msg,
     genes_to_msgs,
     protocol_to_msg,
     results_from_msgs,
 )
 from flap_optimizer.core.backend import BackendUnavailable, Evaluated, cpu_count
-from flap_optimizer.core.config import ExperimentConfig
-from flap_optimizer.core.runner import RunSummary
+from flap_optimizer.core.runner import Interrupted
+from flap_optimizer.ros_environment import instance_environment
 from flap_sim.core.protocol import EvaluationProtocol
-from flap_sim.orchestrator import NodeProcess, ros_environment, wait_until
+from flap_sim.orchestrator import NodeProcess, wait_until
 from flap_sim.ros_util import call_in_executor, probe_action
 
 LOG = logging.getLogger(__name__)
 #: How long an in-flight instance's action server may be missing before its goal fails.
 SERVER_GONE_S = 3.0
-#: The ROS domain of this project's commands when ROS_DOMAIN_ID is unset (docs/design.md).
-DEFAULT_DOMAIN_ID = 42
-#: The discovery range of this project's commands unless the user set one.
-DEFAULT_DISCOVERY_RANGE = 'LOCALHOST'
 
 
 @dataclass
@@ -71,6 +71,10 @@ class Instance:
     started: float = 0.0
     gone_since: float | None = None
     failures: list[str] = field(default_factory=list)
+    #: a replacement whose action server has not answered its probe yet (takes no chunks)
+    starting: bool = False
+    #: when the process was started (replacements: their start-up deadline counts from it)
+    launched: float = 0.0
 
     @property
     def label(self) -> str:
@@ -87,53 +91,91 @@ class RosBackend:
                  instances: int = 0,
                  chunk_size: int = 0, goal_timeout_s: float = 600.0, retries: int = 3,
                  log_dir: Path | None = None, start_timeout_s: float = 120.0,
-                 server_wait_s: float = 10.0) -> None:
+                 server_wait_s: float = 10.0, stop: threading.Event | None = None) -> None:
         self.node = node
         self.executor = executor
         self.chunk_size = chunk_size
         self.goal_timeout_s = goal_timeout_s
         self.retries = retries
+        self.start_timeout_s = start_timeout_s
+        self.stop = stop or threading.Event()
+        self.log_dir = log_dir
         self.instances: list[Instance] = []
-        managed = namespaces is None
         # the instances join this node's domain, whatever set it
-        env = instance_environment(node.context.get_domain_id())
-        if namespaces is None:
-            n = instances or cpu_count()
-            namespaces = [f'/flap_{os.getpid()}/sim{i}' for i in range(n)]
-        for ns in namespaces:
+        self.env = instance_environment(node.context.get_domain_id())
+        # without namespaces, ``instances`` (0 = one per core) are started; with them,
+        # ``instances`` more are started beside the running ones (0 = none)
+        n = (instances or cpu_count()) if namespaces is None else instances
+        self._next_index = n
+        for ns in namespaces or []:
             client = ActionClient(node, EvaluateKinematics, f'{ns.rstrip("/")}/evaluate')
-            proc = None
-            if managed:
-                stem = ns.strip('/').replace('/', '_')
-                log_path = (log_dir / f'{stem}.log') if log_dir else None
-                proc = NodeProcess('sim', ['--ros-args', '-r', f'__ns:={ns}',
-                                           '-p', 'publish_state:=false',
-                                           '-p', 'evaluation_threads:=1'],
-                                   env=env, log_path=log_path).start()
-            self.instances.append(Instance(ns, client, proc))
-        self._wait_ready(start_timeout_s, server_wait_s)
+            self.instances.append(Instance(ns, client))
+        for i in range(n):
+            self.instances.append(self._start_instance(i))
+        #: replacements this session may still start (``retries`` per managed instance)
+        self.replacements_left = retries * sum(i.process is not None for i in self.instances)
+        try:
+            self._wait_ready(start_timeout_s, server_wait_s)
+        except BaseException:  # a running instance not found: stop the ones started beside it
+            self.close()
+            raise
+
+    def _start_instance(self, index: int) -> Instance:
+        """Start the managed sim instance ``/flap_<pid>/sim<index>`` (not waited for)."""
+        ns = f'/flap_{os.getpid()}/sim{index}'
+        client = ActionClient(self.node, EvaluateKinematics, f'{ns}/evaluate')
+        stem = ns.strip('/').replace('/', '_')
+        log_path = (self.log_dir / f'{stem}.log') if self.log_dir else None
+        proc = NodeProcess('sim', ['--ros-args', '-r', f'__ns:={ns}',
+                                   '-p', 'publish_state:=false',
+                                   '-p', 'evaluation_threads:=1'],
+                           env=self.env, log_path=log_path, die_with_parent=True).start()
+        return Instance(ns, client, proc, launched=time.monotonic())
+
+    def _wait(self, predicate: Any, timeout_s: float) -> bool:
+        """``wait_until`` that raises ``Interrupted`` as soon as the stop flag is set."""
+        def done() -> bool:
+            if self.stop.is_set():
+                raise Interrupted('stop requested')
+            return bool(predicate())
+
+        return wait_until(done, timeout_s)
+
+    def _probe(self, inst: Instance) -> None:
+        """One empty goal, sent until answered: a response the server sends before it has
+        matched this client is lost (flap_sim.ros_util), and a lost goal response would stall
+        that instance's first chunk until goal_timeout_s. Its deadline is not the goal timeout
+        (a short one is for evaluations): the first goal loads the engine, seconds."""
+        probe = EvaluateKinematics.Goal(individuals=[],
+                                        protocol=protocol_to_msg(EvaluationProtocol()))
+        probe_action(self._in_executor, inst.client, probe, self._wait,
+                     f'sim instance {inst.namespace}',
+                     timeout_s=max(self.goal_timeout_s, self.start_timeout_s))
 
     def _wait_ready(self, start_timeout_s: float, server_wait_s: float) -> None:
         """Wait for every evaluate action server: an instance this backend started may take
         ``start_timeout_s`` (process start-up), one already running ``server_wait_s``."""
         start = time.monotonic()
-        for inst in self.instances:
-            wait_s = start_timeout_s if inst.process is not None else server_wait_s
-            while not inst.client.server_is_ready():
+        # all at once: a running instance that is missing is reported after server_wait_s,
+        # not after the start-up of the instances this run starts beside it
+        pending = list(self.instances)
+        while pending:
+            if self.stop.is_set():
+                raise Interrupted('stop requested')
+            for inst in list(pending):
+                if inst.client.server_is_ready():
+                    pending.remove(inst)
+                    continue
                 if inst.process is not None and not inst.process.running():
                     raise RuntimeError(f'sim instance {inst.namespace} exited at start-up:\n'
                                        f'{inst.process.log_text()[-2000:]}')
+                wait_s = start_timeout_s if inst.process is not None else server_wait_s
                 if time.monotonic() - start > wait_s:
                     raise BackendUnavailable(self._not_found(inst, wait_s))
-                inst.client.wait_for_server(timeout_sec=0.2)
-        # one empty goal per instance, sent until answered: a response the server sends before
-        # it has matched this client is lost (flap_sim.ros_util), and a lost goal response
-        # would stall that instance's first chunk until goal_timeout_s
-        probe = EvaluateKinematics.Goal(individuals=[],
-                                        protocol=protocol_to_msg(EvaluationProtocol()))
+            if pending:
+                time.sleep(0.05)
         for inst in self.instances:
-            probe_action(self._in_executor, inst.client, probe, wait_until,
-                         f'sim instance {inst.namespace}', timeout_s=self.goal_timeout_s)
+            self._probe(inst)
         LOG.info('%d sim instances ready: %s', len(self.instances),
                  ', '.join(i.namespace for i in self.instances))
 
@@ -155,8 +197,51 @@ class RosBackend:
         return call_in_executor(self.executor, fn, *args)
 
     def alive(self) -> list[Instance]:
-        """Instances still in service."""
-        return [i for i in self.instances if i.alive]
+        """Instances in service (replacements once they have answered their probe)."""
+        return [i for i in self.instances if i.alive and not i.starting]
+
+    def starting(self) -> list[Instance]:
+        """Replacements started and not yet in service."""
+        return [i for i in self.instances if i.alive and i.starting]
+
+    def _replace(self, failed: Instance) -> None:
+        """Start a replacement for a failed managed instance, while the budget lasts."""
+        if failed.process is None:
+            return
+        if self.replacements_left <= 0:
+            LOG.warning('sim instance %s is not replaced: every replacement of this run '
+                        '(evaluation.retries per instance) has been used', failed.namespace)
+            return
+        self.replacements_left -= 1
+        inst = self._start_instance(self._next_index)
+        self._next_index += 1
+        inst.starting = True
+        self.instances.append(inst)
+        LOG.warning('sim instance %s started to replace %s', inst.namespace, failed.namespace)
+
+    def _admit_replacements(self) -> None:
+        """Put replacements whose server answers into service; give up on failed starts."""
+        for inst in self.starting():
+            assert inst.process is not None
+            failure = None
+            if not inst.process.running():
+                code = inst.process.process.returncode if inst.process.process else None
+                failure = f'exited at start-up with code {code}'
+            elif time.monotonic() - inst.launched > self.start_timeout_s:
+                failure = f'no action server after {self.start_timeout_s:g} s'
+            elif inst.client.server_is_ready():
+                try:
+                    self._probe(inst)
+                except (TimeoutError, RuntimeError) as err:
+                    failure = f'probe goal failed: {err}'
+                else:
+                    inst.starting = False
+                    LOG.warning('sim instance %s (replacement) is in service', inst.namespace)
+                    continue
+            else:
+                continue
+            inst.starting = False
+            self._retire(inst, failure)
 
     # ------------------------------------------------------------------ dispatch
     def evaluate(self, genes: np.ndarray, protocol: EvaluationProtocol) -> list[Evaluated]:
@@ -173,6 +258,9 @@ class RosBackend:
         attempts = [0] * len(chunks)
         results: list[Evaluated | None] = [None] * n
         while queue or any(i.chunk is not None for i in self.instances):
+            if self.stop.is_set():
+                raise Interrupted('stop requested')
+            self._admit_replacements()
             for inst in self.alive():
                 if inst.chunk is None and queue:
                     k = queue.popleft()
@@ -201,7 +289,8 @@ class RosBackend:
                     raise RuntimeError(f'chunk {k} failed {attempts[k]} times; last: '
                                        f'{failure}')
                 queue.appendleft(k)
-            if (queue or any(i.chunk is not None for i in self.instances)) and not self.alive():
+            if ((queue or any(i.chunk is not None for i in self.instances))
+                    and not self.alive() and not self.starting()):
                 raise RuntimeError('every sim instance failed: ' + '; '.join(
                     f'{i.namespace}: {i.failures[-1] if i.failures else "?"}'
                     for i in self.instances))
@@ -252,6 +341,7 @@ class RosBackend:
     def _retire(self, inst: Instance, reason: str) -> None:
         LOG.warning('sim instance %s failed (%s); its chunk goes to another instance',
                     inst.namespace, reason)
+        was_managed = inst.process is not None
         inst.failures.append(reason)
         inst.alive = False
         if inst.handle is not None:
@@ -262,6 +352,8 @@ class RosBackend:
         inst.chunk = None
         if inst.process is not None:
             inst.process.stop(timeout_s=2.0)
+        if was_managed:
+            self._replace(inst)
 
     def close(self) -> None:
         """Stop the instances this backend started."""
@@ -269,52 +361,6 @@ class RosBackend:
             if inst.process is not None:
                 inst.process.stop()
             self.node.destroy_client(inst.client)
-
-
-def domain_id() -> int:
-    """This process's ROS domain: ``ROS_DOMAIN_ID``, or ``DEFAULT_DOMAIN_ID`` where it is unset
-    or empty (never a silent 0); ``ValueError`` naming the variable and its range otherwise."""
-    text = os.environ.get('ROS_DOMAIN_ID', '').strip()
-    if not text:
-        return DEFAULT_DOMAIN_ID
-    try:
-        value = int(text)
-    except ValueError:
-        raise ValueError(f'ROS_DOMAIN_ID={text!r} is not an integer in [0, 101]') from None
-    if not 0 <= value <= 101:
-        raise ValueError(f'ROS_DOMAIN_ID={value} outside the allowed range [0, 101]')
-    return value
-
-
-def instance_environment(domain: int) -> dict[str, str]:
-    """The environment of a sim instance the optimizer starts: ``domain``, the fast-discovery
-    profile, and LOCALHOST discovery unless the user set a range."""
-    env = ros_environment(domain)
-    if not env.get('ROS_AUTOMATIC_DISCOVERY_RANGE'):
-        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = DEFAULT_DISCOVERY_RANGE
-    return env
-
-
-def prepare_ros_environment() -> str | None:
-    """Before ``rclpy.init`` of the optimizer's own participant: the settings its sim instances
-    get (``instance_environment``), so that they find each other.
-
-    Sets ``ROS_DOMAIN_ID`` where it is unset (``DEFAULT_DOMAIN_ID``) and returns the line that
-    says so (also logged at INFO); sets LOCALHOST discovery and the fast-discovery profile where
-    the user set none. ``ValueError`` for a malformed ``ROS_DOMAIN_ID``.
-    """
-    domain = domain_id()
-    env = instance_environment(domain)
-    for key in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTRTPS_DEFAULT_PROFILES_FILE'):
-        if key in env and not os.environ.get(key):
-            os.environ[key] = env[key]
-    if os.environ.get('ROS_DOMAIN_ID', '').strip():
-        return None
-    os.environ['ROS_DOMAIN_ID'] = str(domain)
-    note = (f'ROS_DOMAIN_ID is unset: using ROS domain {domain} for the optimizer and its sim '
-            f'instances (export ROS_DOMAIN_ID to choose; hand-started instances need the same)')
-    LOG.info('%s', note)
-    return note
 
 
 def _send_goal(client: ActionClient, goal: Any) -> Any:
@@ -333,88 +379,3 @@ def auto_chunk_size(n: int, instances: int) -> int:
     return max(1, -(-per_instance // ENGINE_LANES) * ENGINE_LANES)
 
 
-class Session:
-    """rclpy context, a node spun in a background thread, its Generation publisher."""
-
-    def __init__(self, node: Node) -> None:
-        self.node = node
-        self.publisher = node.create_publisher(Generation, '/optimizer/generation', 10)
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(node)
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-
-    def _spin(self) -> None:
-        try:
-            self.executor.spin()
-        except Exception:  # noqa: BLE001 - shutdown races end the spin thread
-            pass
-
-    def publish(self, record: dict[str, Any]) -> None:
-        """Publish one generation live."""
-        self.publisher.publish(generation_to_msg(record))
-
-    def close(self) -> None:
-        """Stop spinning and join the spin thread (a thread still inside rclpy at interpreter
-        exit aborts the process: 'terminate called without an active exception')."""
-        self.executor.shutdown(timeout_sec=2.0)
-        self.thread.join(timeout=5.0)
-        self.publisher.destroy()
-
-
-def run_session(node: Node, config: ExperimentConfig, out: Path, *, resume: bool,
-                namespaces: list[str] | None = None) -> list[RunSummary]:
-    """Run (or resume) every run of ``config`` with the ros backend on ``node``."""
-    from flap_optimizer.bag import write_generation_bag
-    from flap_optimizer.core.experiment import run_all
-
-    session = Session(node)
-    backend: RosBackend | None = None
-    try:
-        ev = config.evaluation
-        backend = RosBackend(node, session.executor, namespaces, ev.instances, ev.chunk_size,
-                             ev.goal_timeout_s, ev.retries, log_dir=Path(out) / '.logs',
-                             server_wait_s=ev.server_wait_s)
-        return run_all(config, out, backend, resume=resume, on_generation=session.publish,
-                       should_stop=lambda: not rclpy.ok(), bag_writer=write_generation_bag)
-    finally:
-        if backend is not None:
-            backend.close()
-        session.close()
-
-
-def init_interruptible(args: list[str] | None = None) -> None:
-    """``rclpy.init`` without rclpy's signal handlers; SIGINT and SIGTERM raise
-    KeyboardInterrupt in the main thread instead.
-
-    rclpy's handler shuts the context down from under the dispatch loop (a traceback from
-    whatever rclpy call came next, and the sim instances left to the atexit hooks); this way the
-    run stops between two calls, the ``finally`` blocks stop the instances, and every generation
-    already checkpointed stays resumable.
-    """
-    import signal
-
-    from rclpy.signals import SignalHandlerOptions
-
-    def interrupt(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt(signal.Signals(signum).name)
-
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, interrupt)
-    signal.signal(signal.SIGTERM, interrupt)
-
-
-def run_with_ros(config: ExperimentConfig, out: Path, *, resume: bool,
-                 namespaces: list[str] | None = None) -> list[RunSummary]:
-    """``flap optimize --backend ros``: the optimizer node in this process."""
-    owns = not rclpy.ok()
-    if owns:
-        prepare_ros_environment()
-        init_interruptible()
-    node = rclpy.create_node('optimizer')
-    try:
-        return run_session(node, config, out, resume=resume, namespaces=namespaces)
-    finally:
-        node.destroy_node()
-        if owns:
-            rclpy.try_shutdown()

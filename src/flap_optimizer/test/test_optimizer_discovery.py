@@ -14,7 +14,7 @@ import time
 import pytest
 import yaml
 
-FLAP = [sys.executable, '-m', 'flap_sim.cli']
+FLAP = [sys.executable, '-m', 'flap_pipeline.cli']
 SPEC = {'algorithm': {'population': 12, 'generations': 3, 'initial_population': 'seeded'},
         'protocol': {'duration_s': 3.0, 'window_s': 1.0},
         'runs': {'experiments': ['max_speed'], 'runs': 1, 'master_seed': 5},
@@ -23,7 +23,7 @@ SPEC = {'algorithm': {'population': 12, 'generations': 3, 'initial_population': 
 #: for the sim instances it starts, and the domain an rclpy context then really joins.
 PROBE = """
 import json, os, rclpy
-from flap_optimizer.ros_backend import instance_environment, prepare_ros_environment
+from flap_optimizer.ros_environment import instance_environment, prepare_ros_environment
 note = prepare_ros_environment()
 rclpy.init()
 domain = rclpy.get_default_context().get_domain_id()
@@ -52,7 +52,7 @@ def _probe(env):
 
 @pytest.mark.ros
 def test_unset_range_and_domain_become_localhost_and_the_logged_default():
-    from flap_optimizer.ros_backend import DEFAULT_DOMAIN_ID
+    from flap_optimizer.ros_environment import DEFAULT_DOMAIN_ID
 
     assert 1 <= DEFAULT_DOMAIN_ID <= 101
     got = _probe(_env_without('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID',
@@ -78,7 +78,7 @@ def test_a_range_and_domain_the_user_set_are_kept():
 
 @pytest.mark.parametrize('value', ['abc', '102', '-1'])
 def test_a_malformed_domain_is_refused_naming_the_variable_and_range(monkeypatch, value):
-    from flap_optimizer.ros_backend import domain_id
+    from flap_optimizer.ros_environment import domain_id
 
     monkeypatch.setenv('ROS_DOMAIN_ID', value)
     with pytest.raises(ValueError, match=r'ROS_DOMAIN_ID.*\[0, 101\]'):

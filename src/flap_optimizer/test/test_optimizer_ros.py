@@ -87,7 +87,7 @@ def _strip_instance(path):
 
 @pytest.mark.ros
 def test_ros_backend_equals_local_and_survives_a_killed_instance(tmp_path):
-    from flap_optimizer.ros_backend import run_with_ros
+    from flap_optimizer.ros_session import run_with_ros
 
     ns = [f'/t{os.getpid()}/a', f'/t{os.getpid()}/b']
     procs = _start_fakes(tmp_path, ns, delay=0.15)
@@ -124,7 +124,7 @@ def test_ros_backend_equals_local_and_survives_a_killed_instance(tmp_path):
 @pytest.mark.ros
 @pytest.mark.slow
 def test_managed_sim_instances_equal_local(tmp_path):
-    from flap_optimizer.ros_backend import run_with_ros
+    from flap_optimizer.ros_session import run_with_ros
 
     cfg = config_from_mapping(dict(SPEC, evaluation={'backend': 'ros', 'instances': 2}))
     run_with_ros(cfg, tmp_path / 'ros', resume=False)
@@ -210,7 +210,7 @@ def test_ctrl_c_stops_cleanly(tmp_path):
         SPEC, algorithm=dict(SPEC['algorithm'], generations=400),
         evaluation={'backend': 'ros', 'instances': 1})))
     out = tmp_path / 'out'
-    flap = [sys.executable, '-m', 'flap_sim.cli']
+    flap = [sys.executable, '-m', 'flap_pipeline.cli']
     proc = subprocess.Popen([*flap, 'optimize', '--config', str(spec), '--out', str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     archive = out / 'max_speed' / 'run0' / 'archive.csv'

@@ -4,11 +4,16 @@ There is no ``launch`` on PyPI, so tests, the optimizer and ``flap fly`` start n
 this module: each node is a separate process (real DDS between them), started with the
 environment passed through unchanged (the ROS wheels' bootstrapper needs its own variables
 intact), logging to a file, and stopped by PID: SIGINT first, then SIGTERM, then SIGKILL.
-ROS-free: it imports neither rclpy nor flap_msgs.
+A node started with ``die_with_parent`` also gets SIGTERM from the kernel when the process
+that started it dies, even by SIGKILL, so a killed optimizer leaves no sim instance behind.
+Also ``stop_on_signals``, the one interruption idiom of the flap processes (a flag, never an
+exception raised from a signal handler). ROS-free: it imports neither rclpy nor flap_msgs.
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import logging
 import os
 import random
@@ -16,9 +21,11 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
-from collections.abc import Mapping, MutableMapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, MutableMapping, Sequence
 from pathlib import Path
+from typing import Any
 
 LOG = logging.getLogger(__name__)
 
@@ -84,16 +91,75 @@ def executable(name: str) -> str:
     return found
 
 
+@contextlib.contextmanager
+def stop_on_signals(stop: threading.Event, wake: Callable[[], None] | None = None
+                    ) -> Iterator[threading.Event]:
+    """While inside, SIGINT and SIGTERM set ``stop`` and call ``wake`` instead of raising.
+
+    The one interruption idiom of the flap processes: a spin loop checks the flag between
+    callbacks (``wake`` triggers a guard condition so that it does at once), and code that waits
+    outside a spin checks it in its wait loop. Nothing raises at an arbitrary point of the main
+    thread, so every ``finally`` runs in order; a second signal only sets the flag again. The
+    previous handlers are restored on leaving. Only the main thread can install handlers:
+    elsewhere nothing is installed and ``stop`` is only what the caller sets.
+    """
+    def on_signal(signum: int, frame: object) -> None:
+        stop.set()
+        if wake is not None:
+            wake()
+
+    previous: dict[int, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+#: prctl(2) option: the signal a process gets when its parent dies.
+_PR_SET_PDEATHSIG = 1
+
+
+def _parent_death_signal_hook() -> Callable[[], None] | None:
+    """A ``preexec_fn`` that asks the kernel for SIGTERM when the parent dies (Linux), or None.
+
+    libc's ``prctl`` is resolved here, in the parent, so that the child between fork and exec
+    runs only the call itself (``preexec_fn`` must not take locks other threads may hold)."""
+    if not sys.platform.startswith('linux'):
+        return None
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    parent = os.getpid()
+
+    def hook() -> None:
+        prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM))
+        if os.getppid() != parent:  # the parent died before the request took effect
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    return hook
+
+
 class NodeProcess:
-    """One node executable running as a child process; a context manager that stops it."""
+    """One node executable running as a child process; a context manager that stops it.
+
+    ``die_with_parent``: the kernel sends the node SIGTERM when this process dies (Linux), so a
+    node is not orphaned by a SIGKILL of its starter. The node must be started from a thread
+    that lives as long as the process (the main thread): the kernel watches the starting
+    thread."""
 
     def __init__(self, name: str, args: Sequence[str] = (), *,
                  env: Mapping[str, str] | None = None,
-                 log_path: str | os.PathLike[str] | None = None) -> None:
+                 log_path: str | os.PathLike[str] | None = None,
+                 die_with_parent: bool = False) -> None:
         self.name = name
         self.args = [executable(name), *args]
         self.env = dict(os.environ if env is None else env)
         self.log_path = Path(log_path) if log_path else None
+        self.die_with_parent = die_with_parent
         self.process: subprocess.Popen[bytes] | None = None
 
     @property
@@ -108,10 +174,11 @@ class NodeProcess:
             out = open(self.log_path, 'ab')
         else:
             out = open(os.devnull, 'wb')
+        hook = _parent_death_signal_hook() if self.die_with_parent else None
         with out:
             self.process = subprocess.Popen(
                 self.args, env=self.env, stdout=out, stderr=subprocess.STDOUT,
-                stdin=subprocess.DEVNULL, start_new_session=True)
+                stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=hook)
         LOG.debug('started %s pid %d: %s', self.name, self.process.pid, ' '.join(self.args))
         return self
 

@@ -17,11 +17,9 @@ only the first request of a client needs to be idempotent and repeatable.
 
 from __future__ import annotations
 
-import contextlib
-import signal
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -31,26 +29,51 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
+from flap_sim.orchestrator import stop_on_signals
 
-def in_worker(node: Node, pool: ThreadPoolExecutor, fn: Callable[..., Any], *args: Any
-              ) -> Future:
+__all__ = ['call_in_executor', 'in_worker', 'probe_action', 'run_node', 'stop_on_signals',
+           'until_answered']
+
+
+def in_worker(node: Node, pool: ThreadPoolExecutor, fn: Callable[..., Any], *args: Any,
+              timeout_s: float | None = None) -> Future:
     """Run ``fn(*args)`` on ``pool``; return an rclpy Future to ``await`` in a callback.
 
     The node's executor is woken when the result (or exception) is set, so the awaiting
-    coroutine resumes at once even on a node with no timers.
+    coroutine resumes at once even on a node with no timers. ``timeout_s``: the Future fails
+    with ``TimeoutError`` once that much wall time has passed without a result (a one-shot timer
+    of the node), so an awaiting callback is bounded by wall time even though ``fn`` (a numba
+    kernel) cannot be interrupted: ``fn`` runs on to its end on its thread and its result is
+    dropped. The pool's next task waits for it.
     """
     future = Future(executor=node.executor)
+    lock = threading.Lock()
+
+    def settle(setter: Callable[[Any], None], value: Any) -> None:
+        with lock:  # the worker and the timer race: the first one settles the Future
+            if not future.done():
+                setter(value)
 
     def work() -> None:
         try:
-            future.set_result(fn(*args))
+            value = fn(*args)
         except BaseException as err:  # noqa: BLE001 - handed to the awaiting coroutine
-            future.set_exception(err)
+            settle(future.set_exception, err)
+        else:
+            settle(future.set_result, value)
         finally:
             executor = node.executor
             if executor is not None:
                 executor.wake()
 
+    if timeout_s is not None:
+        def expire() -> None:
+            timer.cancel()
+            settle(future.set_exception, TimeoutError(
+                f'{getattr(fn, "__name__", fn)} gave no result within {timeout_s:g} s'))
+
+        timer = node.create_timer(max(timeout_s, 1e-3), expire)
+        future.add_done_callback(lambda _: node.destroy_timer(timer))
     pool.submit(work)
     return future
 
@@ -111,33 +134,6 @@ def probe_action(submit: Callable[..., Future], client: Any, goal: Any, wait: Wa
     return until_answered(lambda: submit(handle.get_result_async), wait, f'{what}: result',
                           timeout_s=max(1.0, deadline - time.monotonic()),
                           attempt_s=result_attempt_s)
-
-
-@contextlib.contextmanager
-def stop_on_signals(stop: threading.Event, wake: Callable[[], None] | None = None
-                    ) -> Iterator[threading.Event]:
-    """While inside, SIGINT and SIGTERM set ``stop`` and call ``wake`` instead of raising.
-
-    The one interruption idiom of the flap processes: a spin loop checks the flag between
-    callbacks (``wake`` triggers a guard condition so that it does at once), and code that waits
-    outside a spin checks it in its wait loop. Nothing raises at an arbitrary point of the main
-    thread, so every ``finally`` runs in order; a second signal only sets the flag again. The
-    previous handlers are restored on leaving. Only the main thread can install handlers:
-    elsewhere nothing is installed and ``stop`` is only what the caller sets.
-    """
-    def on_signal(signum: int, frame: object) -> None:
-        stop.set()
-        if wake is not None:
-            wake()
-
-    previous: dict[int, Any] = {}
-    if threading.current_thread() is threading.main_thread():
-        previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield stop
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
 
 
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
