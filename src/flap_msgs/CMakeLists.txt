@@ -33,6 +33,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Generation.msg"
   "srv/ResetSimulation.srv"
   "srv/StepSimulation.srv"
+  "srv/Disturb.srv"
   "action/EvaluateKinematics.action"
   DEPENDENCIES std_msgs builtin_interfaces
 )

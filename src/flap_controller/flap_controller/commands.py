@@ -50,7 +50,7 @@ def _fly(args: argparse.Namespace) -> int:
     model = Path(args.model).resolve()
     if not model.is_file():
         raise ValueError(f'--model {str(model)!r} is not a file')
-    from flap_sim.core.gait_model import load_gait_model
+    from flap_controller.core.gait_model_file import load_gait_model
 
     load_gait_model(model)  # fail early with a clear message
     out = Path(args.out).resolve()
@@ -62,7 +62,9 @@ def _fly(args: argparse.Namespace) -> int:
     common = dict(model=model, mode=args.mode, closed_loop=args.closed_loop,
                   initial_speed_mps=args.initial_speed, wall_timeout_s=args.wall_timeout,
                   sim_params=list(args.sim_param or []),
-                  controller_params=list(args.controller_param or []))
+                  controller_params=([f'closed_loop_mode:={args.closed_loop_mode}']
+                                     if args.closed_loop else [])
+                  + list(args.controller_param or []))
     if args.schedule:
         steps = parse_schedule(args.schedule)
         duration = args.duration or steps[-1][0] + 20.0
@@ -130,7 +132,11 @@ def register_fly(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument('--speeds', default=PAPER_SPEEDS, help='desired speeds, m/s (one flight each)')
     p.add_argument('--schedule', default=None, help='TIME_S:SPEED,... in-flight changes')
     p.add_argument('--out', required=True, help='output directory')
-    p.add_argument('--closed-loop', action='store_true', help='PI correction of the speed')
+    p.add_argument('--closed-loop', action='store_true',
+                   help='closed loop (see --closed-loop-mode)')
+    p.add_argument('--closed-loop-mode', choices=('phugoid', 'speed_pi'), default='phugoid',
+                   help='phugoid: wingbeat LQR loop on speed, pitch, pitch rate, climb rate and '
+                        'altitude (default); speed_pi: the slow PI on the model speed')
     p.add_argument('--duration', type=float, default=None,
                    help='simulated seconds per flight (default 60; schedule: last step + 20)')
     p.add_argument('--window', type=float, default=20.0, help='steady window, s (whole beats)')

@@ -7,7 +7,8 @@ Interfaces (names relative to the node namespace unless absolute):
   current kinematics is kept).
 * sub ``/clock`` (rosgraph_msgs/Clock): latest simulation time (also run with use_sim_time).
 * sub ``flight_state`` (flap_msgs/FlightState) or ``odom`` (nav_msgs/Odometry): measured speed
-  for ``closed_loop``.
+  for ``closed_loop``; with ``closed_loop_mode: phugoid`` the FlightState (altitude, pitch,
+  velocities, pitch rate) feeds the wingbeat loop (``core/phugoid_flight.PhugoidRunner``).
 * pub ``joint_command`` (trajectory_msgs/JointTrajectory): dense samples over ``horizon_s``
   from the latest simulation time, re-sent every ``publish_period_s`` (wall clock, so a lockstep
   simulator waiting for coverage is always fed) and whenever coverage runs low.
@@ -21,6 +22,7 @@ from __future__ import annotations
 import math
 import time
 
+import numpy as np
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -32,12 +34,14 @@ from trajectory_msgs.msg import JointTrajectory
 from flap_controller.convert import chunk_to_trajectory, genes_to_msg, time_to_seconds
 from flap_controller.core.closed_loop import SpeedPI, WingbeatAverager
 from flap_controller.core.config import ControllerConfig
+from flap_controller.core.gait_model_file import load_gait_model
+from flap_controller.core.phugoid import Tolerances
+from flap_controller.core.phugoid_flight import DesignCache, PhugoidRunner
 from flap_controller.core.speed_plan import SpeedLoop, SpeedPlan
 from flap_controller.core.streaming import StreamPolicy, plan_chunk
 from flap_controller.core.switching import KinematicsSwitcher, SwitchState
 from flap_controller.node_params import declare_config
 from flap_msgs.msg import FlightState, WingKinematics
-from flap_sim.core.gait_model import load_gait_model
 from flap_sim.ros_util import run_node
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
@@ -61,9 +65,16 @@ class ControllerNode(Node):
                                            cfg.min_hold_s)
         self.policy = StreamPolicy(cfg.refill_lead_s)
         self.averager = WingbeatAverager()  # measured speed (closed_loop)
+        self.phugoid: PhugoidRunner | None = None
+        if cfg.closed_loop and cfg.closed_loop_mode == 'phugoid':
+            self.phugoid = PhugoidRunner(DesignCache(
+                Tolerances(input_rad=cfg.phugoid_input_tolerance_rad), cfg.horizon_s,
+                cfg.command_lead_s), cfg.phugoid_max_input_rad)
+            self.phugoid.new_desired(v0)
         loop = SpeedLoop(SpeedPI(cfg.kp, cfg.ki, cfg.max_correction_mps, (lo, hi)),
                          self.averager, cfg.closed_loop_wingbeats,
-                         cfg.closed_loop_deadband_mps) if cfg.closed_loop else None
+                         cfg.closed_loop_deadband_mps) if (
+            cfg.closed_loop and self.phugoid is None) else None
         self.plan = SpeedPlan(v0, self.model.edge_toward, cfg.ramp_step_mps, cfg.ramp_dwell_s,
                               loop)
         self._last_warn: dict[str, float] = {}
@@ -74,7 +85,9 @@ class ControllerNode(Node):
         self.speed_pub = self.create_publisher(Float64, 'model_speed', LATCHED)
         self.create_subscription(Float64, '/desired_speed', self._on_desired, 10)
         self.create_subscription(ClockMsg, '/clock', self._on_clock, 10)
-        if cfg.closed_loop:
+        if self.phugoid is not None:
+            self.create_subscription(FlightState, 'flight_state', self._on_flight_state, 200)
+        elif cfg.closed_loop:
             if cfg.speed_source == 'odom':
                 self.create_subscription(Odometry, 'odom', self._on_odom, 50)
             else:
@@ -103,6 +116,19 @@ class ControllerNode(Node):
 
     def _on_clock(self, msg: ClockMsg) -> None:
         t = time_to_seconds(msg.clock)
+        if self.phugoid is not None:  # the loop's own time base: the states it has read
+            self._on_time(t, advance=self._t_sim is not None and t < self._t_sim - 1e-6)
+            return
+        self._on_time(t)
+
+    def _on_time(self, t: float, advance: bool = True) -> None:
+        """Take ``t`` as the latest simulation time (a reset when it goes back); refill.
+
+        In ``phugoid`` mode only the ``flight_state`` samples advance it (``/clock`` still
+        signals a reset), so the streamed horizon never runs ahead of the last state the loop
+        has read and a decision reaches the wingbeat its design assumed."""
+        if not advance:
+            return
         if self._t_sim is not None and t < self._t_sim - 1e-6:
             self._restart(t)
         self._t_sim = t
@@ -118,6 +144,9 @@ class ControllerNode(Node):
                                            cfg.min_hold_s)
         self.policy = StreamPolicy(cfg.refill_lead_s)
         self.plan.restart()
+        if self.phugoid is not None:
+            self.phugoid.reset()
+            self.phugoid.new_desired(self.plan.desired_mps or self.plan.model_speed_mps)
         self._last_publish_t = -math.inf
 
     def _advance(self, t: float) -> None:
@@ -181,6 +210,8 @@ class ControllerNode(Node):
                                   for p in self.model.pieces)
             self._warn('clamped', f'desired_speed {v:g} m/s outside the model domain '
                        f'{domain} m/s: clamped to {clamped:g} m/s')
+        if self.phugoid is not None:
+            self.phugoid.new_desired(clamped)
         self._command(self.plan.desire(clamped))
 
     def _command(self, speed_mps: float) -> None:
@@ -200,8 +231,17 @@ class ControllerNode(Node):
 
     # ----------------------------------------------------------- closed loop
     def _on_flight_state(self, msg: FlightState) -> None:
-        if int(msg.status) == FlightState.STATUS_OK:
-            self.averager.add(time_to_seconds(msg.header.stamp), float(msg.vx))
+        if int(msg.status) != FlightState.STATUS_OK:
+            return
+        t = time_to_seconds(msg.header.stamp)
+        if self.phugoid is None:
+            self.averager.add(t, float(msg.vx))
+            return
+        self._on_time(t)
+        state = np.array([msg.z, msg.pitch, msg.vx, msg.vz, msg.pitch_rate], dtype=np.float64)
+        if self.phugoid.on_sample(t, state, self.switcher, self.plan.goal_mps is not None,
+                                  self.policy.covered_until_s):
+            self._dirty = True
 
     def _on_odom(self, msg: Odometry) -> None:
         self.averager.add(time_to_seconds(msg.header.stamp), float(msg.twist.twist.linear.x))

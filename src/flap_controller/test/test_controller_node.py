@@ -8,7 +8,8 @@ import time
 import numpy as np
 import pytest
 
-from flap_sim.core.gait_model import GaitModel, ParameterModel, save_gait_model
+from flap_controller.core.gait_model import GaitModel, ParameterModel
+from flap_controller.core.gait_model_file import save_gait_model
 from flap_sim.orchestrator import NodeProcess, ros_environment, wait_until
 
 pytestmark = pytest.mark.ros

@@ -13,7 +13,8 @@ false when several instances share a domain):
 * services ``reset`` (flap_msgs/ResetSimulation), ``pause`` (std_srvs/SetBool; the parameter
   ``pause_at_s`` makes the flight pause itself at a sim time), ``step``
   (flap_msgs/StepSimulation, only while paused, ignores lockstep coverage; at most
-  ``MAX_STEP_SERVICE_STEPS`` steps a request, larger ones are refused naming ``steps``);
+  ``MAX_STEP_SERVICE_STEPS`` steps a request, larger ones are refused naming ``steps``),
+  ``disturb`` (flap_msgs/Disturb: a gust step or pitch-rate kick; see ``sim_services``);
 * action ``evaluate`` (flap_msgs/EvaluateKinematics) via ``evaluate_batch`` in chunks.
 
 Timing (``mode``): ``realtime`` paces sim time at ``real_time_factor`` x wall time; ``fast``
@@ -38,15 +39,8 @@ from typing import Any
 
 import numpy as np
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -56,57 +50,27 @@ from trajectory_msgs.msg import JointTrajectory
 from flap_msgs.action import EvaluateKinematics
 from flap_msgs.msg import EvaluationResult as ResultMsg
 from flap_msgs.msg import FlightState, WingKinematics
-from flap_msgs.srv import ResetSimulation, StepSimulation
+from flap_msgs.srv import Disturb, ResetSimulation, StepSimulation
 from flap_sim import convert
 from flap_sim.core.aircraft import load_aircraft
 from flap_sim.core.evaluation import INVALID_BASE
+from flap_sim.core.joint_command import TrajectoryError
 from flap_sim.core.kinematics import joint_angles
-from flap_sim.core.protocol import (
-    INITIAL_SPEED_RANGE_MPS,
-    STATUS_INVALID,
-    EvaluationProtocol,
-    EvaluationResult,
-)
-from flap_sim.core.sim_config import (
-    DESCRIPTIONS,
-    FIELD_NAMES,
-    INTEGER_FIELDS,
-    RANGES,
-    READ_ONLY,
-    SimConfig,
-)
+from flap_sim.core.protocol import STATUS_INVALID, EvaluationProtocol, EvaluationResult
 from flap_sim.core.simulator import Simulator, Snapshot
-from flap_sim.core.trajectory import (
-    TrajectoryBuffer,
-    TrajectoryError,
-    TrajectoryLimits,
-    covered_steps,
-)
+from flap_sim.core.trajectory import TrajectoryBuffer, covered_steps
 from flap_sim.ros_util import in_worker, run_node
+from flap_sim.sim_services import MAX_STEP_SERVICE_STEPS, SimParameters, SimServices
 
 TICK_WALL_BUDGET_S = 0.05
 STATE_DEPTH = 2000
 SERVICE_QOS = QoSProfile(depth=100)
-#: Most steps one ``step`` request may ask for. A request runs in one callback, so this bounds
-#: how long the executor (flight, commands, services) is blocked: 1,000 steps with state
-#: publishing took 0.15-0.2 s on a busy 2-core machine.
-MAX_STEP_SERVICE_STEPS = 1_000
+__all__ = ['MAX_STEP_SERVICE_STEPS', 'SimNode', 'main']
 
 
-def _descriptor(name: str) -> ParameterDescriptor:
-    desc = ParameterDescriptor(description=DESCRIPTIONS[name], read_only=name in READ_ONLY)
-    if name in RANGES:
-        lo, hi = RANGES[name]
-        if name in INTEGER_FIELDS:
-            desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
-        else:
-            desc.floating_point_range = [FloatingPointRange(
-                from_value=float(lo), to_value=float(hi), step=0.0)]
-    return desc
-
-
-class SimNode(Node):
-    """Thin ROS shell around ``Simulator``, ``TrajectoryBuffer`` and ``evaluate_batch``."""
+class SimNode(SimParameters, SimServices, Node):
+    """Thin ROS shell around ``Simulator``, ``TrajectoryBuffer`` and ``evaluate_batch``
+    (parameters and services: ``flap_sim.sim_services``)."""
 
     def __init__(self) -> None:
         super().__init__('sim')
@@ -136,6 +100,7 @@ class SimNode(Node):
         self.create_service(ResetSimulation, 'reset', self.reset_callback, qos_profile=SERVICE_QOS)
         self.create_service(SetBool, 'pause', self.pause_callback, qos_profile=SERVICE_QOS)
         self.create_service(StepSimulation, 'step', self.step_callback, qos_profile=SERVICE_QOS)
+        self.create_service(Disturb, 'disturb', self.disturb_callback, qos_profile=SERVICE_QOS)
         self.eval_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix='evaluate')
         self.action_server = ActionServer(
             self, EvaluateKinematics, 'evaluate', self.execute_callback,
@@ -147,43 +112,6 @@ class SimNode(Node):
         self.publish(force=True)
         self.get_logger().info(
             f'sim ready: mode {cfg.mode}, dt {cfg.dt_s:g} s, publish_state {cfg.publish_state}')
-
-    # --- parameters -------------------------------------------------------------------------
-
-    def _declare_parameters(self) -> SimConfig:
-        defaults = SimConfig()
-        values: dict[str, Any] = {}
-        for name in FIELD_NAMES:
-            default = getattr(defaults, name)
-            try:
-                param = self.declare_parameter(name, default, _descriptor(name))
-            except Exception as err:  # rclpy raises its own types for range/type errors
-                raise ValueError(f'parameter {name}: {err}') from err
-            values[name] = param.value
-        return SimConfig(**values)
-
-    @staticmethod
-    def _limits(cfg: SimConfig) -> TrajectoryLimits:
-        return TrajectoryLimits(
-            cfg.joint_lower_rad, cfg.joint_upper_rad, cfg.max_joint_rate_rad_s,
-            cfg.max_joint_accel_rad_s2, cfg.max_command_age_s, cfg.max_command_horizon_s,
-            cfg.max_trajectory_points)
-
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        changes = {p.name: p.value for p in params if p.name in FIELD_NAMES}
-        try:
-            candidate = replace(self.config, **changes)
-        except (ValueError, TypeError) as err:
-            return SetParametersResult(successful=False, reason=str(err))
-        old = self.config
-        self.config = candidate
-        self.buffer.limits = self._limits(candidate)
-        self.buffer.stop_time_s = candidate.stop_time_s
-        self.buffer.blend_s = candidate.splice_blend_s
-        if (candidate.mode, candidate.update_rate_hz) != (old.mode, old.update_rate_hz):
-            self._make_timer()
-        self._anchor()
-        return SetParametersResult(successful=True)
 
     # --- timing -----------------------------------------------------------------------------
 
@@ -329,58 +257,6 @@ class SimNode(Node):
             return
         self.genes = genes
 
-    # --- services ---------------------------------------------------------------------------
-
-    def reset_callback(self, request: ResetSimulation.Request, response: ResetSimulation.Response
-                       ) -> ResetSimulation.Response:
-        """Back to the initial condition at t = 0 (optionally another initial speed)."""
-        speed = request.initial_speed if request.initial_speed != 0.0 else (
-            self.config.initial_speed_mps)
-        lo, hi = INITIAL_SPEED_RANGE_MPS
-        if not (math.isfinite(speed) and lo <= speed <= hi):
-            response.success = False
-            response.message = (f'initial_speed={speed!r} outside the allowed range '
-                                f'[{lo:g}, {hi:g}] m/s')
-            return response
-        self.sim.reset(float(speed))
-        self.buffer.reset(0.0)
-        self.invalid_reported = False
-        self._anchor()
-        self.publish(force=True)
-        response.success = True
-        response.message = f'reset at {speed:g} m/s'
-        return response
-
-    def pause_callback(self, request: SetBool.Request, response: SetBool.Response
-                       ) -> SetBool.Response:
-        """Pause (true) or resume (false) the flight."""
-        self.paused = bool(request.data)
-        self._anchor()
-        response.success = True
-        response.message = 'paused' if self.paused else 'running'
-        return response
-
-    def step_callback(self, request: StepSimulation.Request, response: StepSimulation.Response
-                      ) -> StepSimulation.Response:
-        """Advance a paused flight by ``steps`` steps."""
-        if not self.paused:
-            response.success, response.message = False, 'not paused: call pause first'
-        elif request.steps > MAX_STEP_SERVICE_STEPS:
-            response.success = False
-            response.message = (f'steps={request.steps} outside the allowed range [0, '
-                                f'{MAX_STEP_SERVICE_STEPS}]: step a longer stretch with several '
-                                'requests or with pause_at_s')
-        elif self.sim.status == STATUS_INVALID:
-            response.success = False
-            response.message = f'flight invalid ({self.sim.snapshot().reason}): call reset'
-        else:
-            done = self.advance(int(request.steps))
-            response.success = done == request.steps
-            response.message = f'{done} steps' + ('' if response.success else
-                                                  f': {self.sim.snapshot().reason}')
-        response.sim_time = self.sim.t_s
-        return response
-
     # --- evaluation action ------------------------------------------------------------------
 
     def goal_callback(self, goal: EvaluateKinematics.Goal) -> GoalResponse:
@@ -442,8 +318,18 @@ class SimNode(Node):
                 goal_handle.abort()
                 return result
             chunk = genes[len(done):len(done) + cfg.evaluation_chunk]
-            done.extend(await in_worker(self, self.eval_pool, evaluate_batch, chunk, protocol,
-                                        self.aircraft, threads))
+            left = cfg.evaluation_timeout_s - (time.perf_counter() - start)
+            try:  # bounded by wall time even inside a chunk (the kernel runs on, unheard)
+                done.extend(await in_worker(self, self.eval_pool, evaluate_batch, chunk,
+                                            protocol, self.aircraft, threads,
+                                            timeout_s=max(left, 1e-3)))
+            except TimeoutError:
+                self.get_logger().warn(f'evaluate goal timed out after {len(done)}/{n}')
+                result.results = _finish(
+                    done, n, f'not evaluated: evaluation_timeout_s={cfg.evaluation_timeout_s:g} '
+                    'exceeded')
+                goal_handle.abort()
+                return result
             feedback.done = len(done)
             goal_handle.publish_feedback(feedback)
         result.results = _finish(done, n, '')

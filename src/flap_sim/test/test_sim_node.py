@@ -32,7 +32,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E
 
 from flap_msgs.action import EvaluateKinematics  # noqa: E402
 from flap_msgs.msg import FlightState, WingKinematics  # noqa: E402
-from flap_msgs.srv import ResetSimulation, StepSimulation  # noqa: E402
+from flap_msgs.srv import Disturb, ResetSimulation, StepSimulation  # noqa: E402
 from flap_sim import convert  # noqa: E402
 from flap_sim.core.batch import evaluate_batch  # noqa: E402
 from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER, joint_angles  # noqa: E402
@@ -710,3 +710,43 @@ def test_fuzz_every_input_node_survives_and_never_publishes_non_finite(harness, 
         assert not harness.non_finite, harness.non_finite[:3]
     finally:
         proc.stop()
+
+
+def test_disturb_service_applies_a_gust_and_refuses_bad_values(lock):
+    """The real node's ``disturb``: a headwind step adds to vx, a kick to the pitch rate, at
+    once; a value that is not finite or outside its range is refused naming the field and the
+    range, and the state is left untouched."""
+    client = lock.harness.node.create_client(Disturb, '/lock/disturb',
+                                             qos_profile=QoSProfile(depth=1000))
+    assert client.wait_for_service(timeout_sec=30)
+    assert lock.call(lock.pause_client, SetBool.Request(data=True), tries=3).success
+    try:
+        assert lock.reset().success
+        assert lock.call(client, Disturb.Request(), tries=10).success  # all zero: a no-op
+        assert lock.call(lock.step_client, StepSimulation.Request(steps=10)).success
+        before = lock.wait_state_at(0.05)
+        lock.states.clear()
+        res = lock.call(client, Disturb.Request(headwind_mps=2.0, pitch_rate_kick_radps=0.5))
+        assert res.success, res.message
+        assert res.sim_time == pytest.approx(0.05)
+        assert wait_until(lambda: any(abs(stamp_s(m) - 0.05) < 5e-7 for m in lock.states), 30)
+        after = next(m for m in lock.states if abs(stamp_s(m) - 0.05) < 5e-7)
+        assert after.vx == pytest.approx(before.vx + 2.0)
+        assert after.pitch_rate == pytest.approx(before.pitch_rate + 0.5)
+        assert after.vz == before.vz and after.z == before.z
+        for request, field, allowed in (
+                (Disturb.Request(headwind_mps=math.nan), 'headwind_mps', '[-10, 10]'),
+                (Disturb.Request(updraft_mps=7.5), 'updraft_mps', '[-5, 5]'),
+                (Disturb.Request(pitch_rate_kick_radps=-math.inf), 'pitch_rate_kick_radps',
+                 '[-3, 3]')):
+            lock.states.clear()
+            res = lock.call(client, request)
+            assert not res.success
+            assert field in res.message and allowed in res.message, res.message
+        assert lock.call(lock.step_client, StepSimulation.Request(steps=2)).success
+        state = lock.wait_state_at(0.06)
+        assert all_floats_finite(state) and state.status == 0
+        assert state.vx == pytest.approx(after.vx, abs=0.2)  # nothing else was applied
+    finally:
+        lock.call(lock.pause_client, SetBool.Request(data=False))
+        lock.harness.node.destroy_client(client)

@@ -3,8 +3,13 @@
 Conventions (the same as ``flap_sim.core.evaluation``): the steady window is the last
 ``window_s`` of a flight (or of a schedule step) rounded down to whole wingbeats of the gait
 flown at its end; mean speed is ``Delta x / Delta t`` over the window, altitude change
-``Delta z`` over the window. Settling time of a step: the first time after the step's command
-from which the wingbeat-averaged speed stays inside ``+-band`` of the step's final mean.
+``Delta z`` over the window. Per schedule step (``step_rows``): the settling time, the first
+time after the step's command from which the wingbeat-averaged speed stays inside ``+-band`` of
+the *desired* speed to the step's end (n/a when it never does); over the step's last
+``RESIDUAL_WINDOW_S`` (whole wingbeats), the peak-to-peak of the wingbeat-averaged speed
+(``residual_ptp_mps``) and the error of the mean speed (``last_error_pct``); the altitude
+change from the command to the step's end; and the whole schedule's largest altitude excursion
+from its start (``max_altitude_excursion_m``, the same in every row).
 """
 
 from __future__ import annotations
@@ -30,6 +35,8 @@ PAPER_SPEED_TABLE: dict[float, tuple[float, float]] = {
 }
 
 DEFAULT_PERIOD_S = 0.3
+#: The end of a step over which the residual oscillation and the last mean are measured, s.
+RESIDUAL_WINDOW_S = 5.0
 
 
 @dataclass
@@ -181,17 +188,25 @@ class StepRow:
     abs_error_pct: float
     settling_time_s: float
     altitude_change_m: float
+    residual_ptp_mps: float = math.nan
+    last_error_pct: float = math.nan
+    step_altitude_change_m: float = math.nan
+    max_altitude_excursion_m: float = math.nan
 
 
 def step_rows(series: FlightSeries, window_s: float, band: float = 0.05,
               steps: Sequence[tuple[float, float]] | None = None) -> list[StepRow]:
-    """Per-step steady error and settling time of a flight with in-flight speed changes."""
+    """Per-step metrics of a flight with in-flight speed changes (see the module doc)."""
     schedule = list(steps) if steps is not None else dedupe_commands(series.desired)
     if not schedule:
         raise ValueError('no desired_speed commands in the bag (pass the schedule)')
     avg = wingbeat_average(series)
     t_last = float(series.t_s[-1])
     rows: list[StepRow] = []
+    t_first = min(max(float(schedule[0][0]), float(series.t_s[0])), t_last)
+    z_start = float(np.interp(t_first, series.t_s, series.z_m))
+    after = series.t_s >= t_first
+    excursion = float(np.max(np.abs(series.z_m[after] - z_start))) if after.any() else math.nan
     for i, (t_cmd, v_des) in enumerate(schedule):
         t_end = schedule[i + 1][0] if i + 1 < len(schedule) else t_last
         t_end = min(t_end, t_last)
@@ -204,13 +219,19 @@ def step_rows(series: FlightSeries, window_s: float, band: float = 0.05,
         settle = math.nan
         if mask.any() and math.isfinite(mean):
             ts, vs = series.t_s[mask], avg[mask]
-            outside = np.abs(vs - mean) > band * abs(mean)
+            outside = np.abs(vs - v_des) > band * abs(v_des)
             if not outside.any():
                 settle = 0.0
             elif not outside[-1]:
                 last_out = int(np.nonzero(outside)[0][-1])
                 settle = float(ts[last_out + 1] - t_cmd)
-        rows.append(StepRow(t_cmd, v_des, mean, err, settle, stats.altitude_change_m))
+        last = window_stats(series, t_end, RESIDUAL_WINDOW_S, t_min_s=t_cmd)
+        tail = (series.t_s >= last.t_start_s) & (series.t_s <= t_end) & np.isfinite(avg)
+        ptp = float(np.ptp(avg[tail])) if tail.sum() >= 2 else math.nan
+        last_err = abs(last.mean_mps - v_des) / v_des * 100.0
+        z0, z1 = np.interp([max(t_cmd, float(series.t_s[0])), t_end], series.t_s, series.z_m)
+        rows.append(StepRow(t_cmd, v_des, mean, err, settle, stats.altitude_change_m, ptp,
+                            last_err, float(z1 - z0), excursion))
     return rows
 
 
@@ -262,22 +283,30 @@ def write_step_table(rows: Sequence[StepRow], out_dir: str | Path,
     out.mkdir(parents=True, exist_ok=True)
     csv_path, md_path = out / 'transitions.csv', out / 'transitions.md'
     header = ['t_command_s', 'desired_mps', 'mean_mps', 'abs_error_pct', 'settling_time_s',
-              'altitude_change_m']
+              'altitude_change_m', 'residual_ptp_mps', 'last_error_pct',
+              'step_altitude_change_m', 'max_altitude_excursion_m']
     with csv_path.open('w', newline='') as fh:
         w = csv.writer(fh)
         w.writerow(header)
         for r in rows:
             w.writerow([_fmt(r.t_command_s, 3), _fmt(r.desired_mps, 3), _fmt(r.mean_mps, 3),
                         _fmt(r.abs_error_pct, 2), _fmt(r.settling_time_s, 2),
-                        _fmt(r.altitude_change_m, 3)])
-    lines = [f'Settling: wingbeat-averaged speed stays within +-{band * 100:g} % of the '
-             "step's final mean.", '',
+                        _fmt(r.altitude_change_m, 3), _fmt(r.residual_ptp_mps, 3),
+                        _fmt(r.last_error_pct, 2), _fmt(r.step_altitude_change_m, 3),
+                        _fmt(r.max_altitude_excursion_m, 3)])
+    excursion = rows[0].max_altitude_excursion_m if rows else math.nan
+    lines = [f'Settling: the wingbeat-averaged speed stays within +-{band * 100:g} % of the '
+             "desired speed to the step's end (n/a: never). Residual peak-to-peak and last "
+             f"error: over the step's last {RESIDUAL_WINDOW_S:g} s. Largest altitude excursion "
+             f'of the schedule: {_fmt(excursion)} m.', '',
              '| t command (s) | desired (m/s) | mean (m/s) | abs. error | settling (s) '
-             '| altitude change (m) |', '| ---: | ---: | ---: | ---: | ---: | ---: |']
+             '| residual p-p (m/s) | last 5 s error | altitude change over the step (m) |',
+             '| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |']
     for r in rows:
         lines.append(f'| {_fmt(r.t_command_s, 1)} | {_fmt(r.desired_mps, 1)} | '
                      f'{_fmt(r.mean_mps)} | {_fmt(r.abs_error_pct, 1)} % | '
-                     f'{_fmt(r.settling_time_s, 1)} | {_fmt(r.altitude_change_m)} |')
+                     f'{_fmt(r.settling_time_s, 1)} | {_fmt(r.residual_ptp_mps)} | '
+                     f'{_fmt(r.last_error_pct, 1)} % | {_fmt(r.step_altitude_change_m)} |')
     md_path.write_text('\n'.join(lines) + '\n', encoding='utf-8')
     return csv_path, md_path
 

@@ -8,6 +8,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
+from flap_sim.core.checks import check_choice, check_float
+
+#: ``closed_loop_mode`` values: the PI on the model speed, the wingbeat phugoid loop.
+CLOSED_LOOP_MODES: tuple[str, ...] = ('speed_pi', 'phugoid')
 #: Joint names for the three symmetric wing joints (DI, TWi, TWe).
 JOINTS_3: tuple[str, ...] = ('dihedral', 'inner_twist', 'outer_twist')
 #: Joint names when the simulator expects both wings.
@@ -89,6 +93,18 @@ class ControllerConfig:
         0.7 / 0.9 / 0.7 %.
     speed_source : str
         ``flight_state`` (FlightState vx) or ``odom`` (Odometry twist.linear.x).
+    closed_loop_mode : str
+        ``speed_pi``: the PI correction of the model speed above; ``phugoid``: the wingbeat loop
+        of ``core/phugoid.py`` (LQR on the step simulator's wingbeat map around the gait flown;
+        it damps the speed-pitch oscillation and holds the altitude of the start by moving the
+        dihedral amplitude and the twist offsets at each dihedral zero crossing).
+    phugoid_max_input_rad : float
+        ``phugoid``: bound on each input (dihedral amplitude, twist offsets), [0, 0.2] rad.
+        Chosen by a search on the step simulator (docs/sim_node.md): larger bounds let the loop
+        push a gait off its own family during a large speed change.
+    phugoid_input_tolerance_rad : float
+        ``phugoid``: Bryson's-rule size of the inputs in the LQR weights, (0, 0.2] rad (the
+        speed, altitude and attitude sizes are ``core.phugoid.Tolerances``).
     ramp_step_mps : float
         A desired speed farther than this from the model speed is approached in steps of
         this size (``core/ramp.py``); 0 jumps at once, the paper's rule. [0, 50] m/s.
@@ -118,6 +134,9 @@ class ControllerConfig:
     speed_source: str = 'flight_state'
     ramp_step_mps: float = 0.0
     ramp_dwell_s: float = 2.0
+    closed_loop_mode: str = 'speed_pi'
+    phugoid_max_input_rad: float = 0.02
+    phugoid_input_tolerance_rad: float = 0.03
     warn_throttle_s: float = 2.0
 
     def __post_init__(self) -> None:
@@ -143,6 +162,10 @@ class ControllerConfig:
         _check_range('ramp_dwell_s', self.ramp_dwell_s, 0.0, 60.0)
         if self.horizon_s < 2 * self.sample_dt_s:
             raise ValueError(f'horizon_s={self.horizon_s} must be >= 2 * sample_dt_s')
+        check_choice('closed_loop_mode', self.closed_loop_mode, CLOSED_LOOP_MODES)
+        check_float('phugoid_max_input_rad', self.phugoid_max_input_rad, 0.0, 0.2)
+        check_float('phugoid_input_tolerance_rad', self.phugoid_input_tolerance_rad, 0.0, 0.2,
+                    open_lo=True)
         if self.speed_source not in ('flight_state', 'odom'):
             raise ValueError(
                 f"speed_source={self.speed_source!r} must be 'flight_state' or 'odom'")

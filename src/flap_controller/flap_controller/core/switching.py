@@ -24,6 +24,14 @@ Switching rule (documented exactly, tested in ``test_switching.py``):
    amplitude is below ``|h|`` the dihedral also follows a quintic to the new gait.
 4. At ``t2`` the new gait is active -> ``FLYING``.
 
+Wingbeat-by-wingbeat modulation (``modulate``, used by the phugoid loop of
+``core/phugoid.py``): a gait of the *same period* replaces the one flown, starting at a rising
+zero crossing of the dihedral (``t = k p``), by a C2 cross-fade ``q = (1 - s) q_old + s q_new``
+(``s`` the quintic smoothstep) over ``blend_s``, without a hold. The rule still changes gaits
+where the dihedral passes zero; the hold is dropped because with one period and one clock both
+gaits cross zero together, so the dihedral never needs to wait (a hold each wingbeat would stop
+the wings and their thrust every beat). A later ``command`` drops blends planned after its time.
+
 A new command mid-switch: in ``WAITING_ZERO`` the pending target is replaced (``t1`` unchanged;
 a command back to the active gait cancels the switch); in ``HOLDING`` a new hold piece starts at
 ``t_cmd`` from the current hold state towards the new target (so the hold simply lasts longer).
@@ -112,7 +120,34 @@ class HoldSegment:
         return eval_quintic(self.coefficients, tau)
 
 
-Segment = GaitSegment | HoldSegment
+@dataclass(frozen=True)
+class BlendSegment:
+    """Cross-fade between two gaits of one period on ``[t_start_s, t_end_s)`` (C2 smoothstep)."""
+
+    t_start_s: float
+    t_end_s: float
+    old: tuple[float, ...]
+    new: tuple[float, ...]
+
+    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Joint state (n, 3) at times ``t``."""
+        t = np.asarray(t, dtype=np.float64)
+        qa, va, aa = gait_state(np.asarray(self.old), t)
+        qb, vb, ab = gait_state(np.asarray(self.new), t)
+        span = self.t_end_s - self.t_start_s
+        u = np.clip((t - self.t_start_s) / span, 0.0, 1.0).reshape(-1, 1)
+        inside = (u > 0.0) & (u < 1.0)
+        s = u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
+        ds = np.where(inside, 30.0 * u * u * (1.0 - u) ** 2 / span, 0.0)
+        dds = np.where(inside, 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / span ** 2, 0.0)
+        dq, dv = qb - qa, vb - va
+        q = qa + s * dq
+        qd = va + s * dv + ds * dq
+        qdd = aa + s * (ab - aa) + 2.0 * ds * dv + dds * dq
+        return q, qd, qdd
+
+
+Segment = GaitSegment | HoldSegment | BlendSegment
 
 
 def band_entry_time(genes: np.ndarray, t_s: float, threshold_rad: float) -> float:
@@ -179,10 +214,10 @@ class KinematicsSwitcher:
     def state_at(self, t_s: float) -> SwitchState:
         """State at time ``t_s``."""
         i = self.segment_index(t_s)
-        if i == len(self._segments) - 1:
-            return SwitchState.FLYING
         if isinstance(self._segments[i], HoldSegment):
             return SwitchState.HOLDING
+        if not any(isinstance(seg, HoldSegment) for seg in self._segments[i + 1:]):
+            return SwitchState.FLYING  # the last gait, or blends of the same period ahead
         return SwitchState.WAITING_ZERO
 
     def active_genes(self, t_s: float) -> np.ndarray:
@@ -225,6 +260,7 @@ class KinematicsSwitcher:
         is never changed (``t_s`` may lie ahead of the simulation).
         """
         new = _check_genes(genes)
+        t_s = self._drop_blends(t_s)
         state = self.state_at(t_s)
         target = tuple(self.target_genes)
         i = self.segment_index(t_s)
@@ -252,6 +288,41 @@ class KinematicsSwitcher:
         hold, gait = self._hold_to(t_s, q[0], qd[0], qdd[0], new)
         self._segments = [*kept, hold, gait]
         return 'extended'
+
+    def modulate(self, genes: np.ndarray, t_s: float, blend_s: float) -> bool:
+        """Cross-fade to ``genes`` (same period) from the first rising dihedral zero at or after
+        ``t_s``, over ``blend_s`` (> 0, at most one period); blends planned later are dropped.
+
+        Returns False (nothing changed) unless flying the last gait with no switch pending and
+        ``genes`` has that gait's period; True when planned (or already the target).
+        """
+        new = _check_genes(genes)
+        t_s = self._drop_blends(t_s)
+        last = self._segments[-1]
+        if not isinstance(last, GaitSegment) or self.state_at(t_s) is not SwitchState.FLYING:
+            return False
+        period = last.genes[1]
+        if abs(new[1] - period) > 1e-12 or not 0.0 < blend_s <= period:
+            return False
+        if new == last.genes:
+            return True
+        t1 = max(math.ceil(t_s / period - 1e-9) * period, last.t_start_s)
+        self._segments += [BlendSegment(t1, t1 + blend_s, last.genes, new),
+                           GaitSegment(t1 + blend_s, new)]
+        return True
+
+    def _drop_blends(self, t_s: float) -> float:
+        """Forget blends that start after ``t_s``; inside a blend, move ``t_s`` to its end."""
+        i = self.segment_index(t_s)
+        seg = self._segments[i]
+        if isinstance(seg, BlendSegment):
+            t_s = seg.t_end_s
+            i += 1
+        later = self._segments[i + 1:]
+        if (any(isinstance(s, BlendSegment) for s in later)
+                and not any(isinstance(s, HoldSegment) for s in later)):
+            self._segments = self._segments[:i + 1]
+        return t_s
 
     def advance(self, t_s: float, keep_s: float = 1.0) -> list[tuple[SwitchState, SwitchState]]:
         """Move the machine to ``t_s``: return state changes; forget segments older than

@@ -18,6 +18,7 @@ from functools import lru_cache
 import numpy as np
 
 from flap_sim.core.aircraft import Aircraft
+from flap_sim.core.checks import check_float
 from flap_sim.core.dynamics import Loads, derivatives, evaluate_loads, model_params
 from flap_sim.core.evaluation import REASON_NONE, REASON_TEXT, guard_reason
 from flap_sim.core.integrator import rk4_step
@@ -42,6 +43,10 @@ from flap_sim.core.trim import glide_trim
 
 Joints = tuple[np.ndarray, np.ndarray, np.ndarray]
 ENGINES = ('numba', 'reference')
+#: Allowed sizes of one ``Simulator.disturb`` call (m/s, m/s, rad/s), both signs.
+DISTURBANCE_RANGES: dict[str, tuple[float, float]] = {
+    'headwind_mps': (-10.0, 10.0), 'updraft_mps': (-5.0, 5.0),
+    'pitch_rate_kick_radps': (-3.0, 3.0)}
 
 
 @lru_cache(maxsize=32)
@@ -150,6 +155,23 @@ class Simulator:
     def state(self, value: np.ndarray) -> None:
         self._y[:] = np.asarray(value, dtype=np.float64).reshape(6)
         self._loads = None
+
+    def disturb(self, headwind_mps: float = 0.0, updraft_mps: float = 0.0,
+                pitch_rate_kick_radps: float = 0.0) -> Snapshot:
+        """A gust step and/or pitch-rate kick now. The state is air-relative, so a step of the
+        air's velocity shows at once: a headwind ``h`` adds ``h`` to vx, an updraft ``u``
+        subtracts ``u`` from vz; the kick adds to the pitch rate (nose up > 0). ValueError
+        naming the field and range outside ``DISTURBANCE_RANGES`` or after a guard trip."""
+        values = {'headwind_mps': headwind_mps, 'updraft_mps': updraft_mps,
+                  'pitch_rate_kick_radps': pitch_rate_kick_radps}
+        checked = {k: check_float(k, v, *DISTURBANCE_RANGES[k]) for k, v in values.items()}
+        if self.reason_code != REASON_NONE:
+            raise ValueError(f'flight invalid ({self.snapshot().reason}): reset first')
+        self._y[3] += checked['headwind_mps']
+        self._y[4] -= checked['updraft_mps']
+        self._y[5] += checked['pitch_rate_kick_radps']
+        self._loads = None
+        return self.snapshot()
 
     @property
     def joints(self) -> Joints:

@@ -1,0 +1,216 @@
+"""In-process closed-loop flights on the step simulator: what the nodes do, without ROS.
+
+``fly_timeline`` streams a ``KinematicsSwitcher`` timeline into a ``Simulator`` exactly as the
+``sim`` node does (joints sampled at every RK4 stage time). ``fly_schedule`` flies a speed
+schedule the way the ``controller`` node does: gait changes of the desired speed through the
+zero-dihedral switch (and a piecewise model's edge), and, with ``loop=True``, the phugoid loop
+of ``core/phugoid.py`` once per wingbeat, its decisions flown ``delay`` beats later (the node
+never changes what it has streamed). Disturbances are applied between steps as the node's
+``disturb`` service does. Used to choose and check the gains (far faster than real time) and by
+the tests; the result is a ``FlightSeries`` for ``core/analysis.py``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from flap_controller.core.analysis import FlightSeries
+from flap_controller.core.phugoid import PhugoidDesign, PhugoidLoop, Tolerances, design_loop
+from flap_controller.core.speed_plan import SpeedPlan
+from flap_controller.core.switching import KinematicsSwitcher, SwitchState
+from flap_sim.core.simulator import Simulator
+
+
+def fly_timeline(sim: Simulator, switcher: KinematicsSwitcher, n: int) -> int:
+    """Advance ``sim`` ``n`` steps on the switcher's joints (start, middle, end of each step)."""
+    if n <= 0:
+        return 0
+    dt = sim.protocol.dt_s
+    t = sim.t_s + 0.5 * dt * np.arange(2 * n + 1)
+    q, qd, qdd = switcher.sample(t)
+    return sim.step_many_staged(q, qd, qdd)
+
+
+def delay_beats(period_s: float, horizon_s: float, lead_s: float) -> int:
+    """Wingbeats between a strobe and the first boundary past what the node has streamed."""
+    return max(1, math.ceil((horizon_s + lead_s) / period_s - 1e-9))
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """A gust step or pitch-rate kick at ``t_s`` (as the sim node's ``disturb`` service)."""
+
+    t_s: float
+    headwind_mps: float = 0.0
+    updraft_mps: float = 0.0
+    pitch_rate_kick_radps: float = 0.0
+
+
+class DesignCache:
+    """One design per gait (trimming and linearizing takes about a second)."""
+
+    def __init__(self, tolerances: Tolerances | None = None, horizon_s: float = 0.5,
+                 lead_s: float = 0.05) -> None:
+        self.tolerances = tolerances or Tolerances()
+        self.horizon_s = horizon_s
+        self.lead_s = lead_s
+        self._designs: dict[tuple[float, ...], PhugoidDesign | None] = {}
+        self.errors: dict[tuple[float, ...], str] = {}
+
+    def get(self, genes: np.ndarray) -> PhugoidDesign | None:
+        """The design of ``genes``, None when it cannot be trimmed or stabilized."""
+        key = tuple(float(v) for v in genes)
+        if key not in self._designs:
+            delay = delay_beats(key[1], self.horizon_s, self.lead_s)
+            try:
+                self._designs[key] = design_loop(np.array(key), delay, self.tolerances)
+            except ValueError as err:
+                self._designs[key] = None
+                self.errors[key] = str(err)
+        return self._designs[key]
+
+
+class PhugoidRunner:
+    """The phugoid loop on a stream of state samples, as the controller node runs it.
+
+    ``on_sample`` takes each measured state ``[z, pitch, vx, vz, pitch_rate]`` at sim time
+    ``t``; when a wingbeat boundary ``k p`` of the gait flown lies between the last sample and
+    this one, it interpolates the strobe there, updates the loop and plans the next gait with
+    ``KinematicsSwitcher.modulate`` ``delay`` beats later, never before ``covered_until_s``
+    (what was streamed is never changed). The loop runs only while the last gait of the
+    timeline is flown and no ramp is under way; a new desired speed starts a new loop (new
+    design, integral zero). The altitude held is the first one measured after ``reset``.
+    """
+
+    def __init__(self, cache: DesignCache, max_input_rad: float = 0.02,
+                 blend_fraction: float = 0.5) -> None:
+        self.cache = cache
+        self.max_input_rad = float(max_input_rad)
+        self.blend_fraction = float(blend_fraction)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start afresh (simulator reset): altitude reference, loop and samples forgotten."""
+        self.z_ref: float | None = None
+        self.loop: PhugoidLoop | None = None
+        self.desired_mps: float | None = None
+        self._prev: tuple[float, np.ndarray] | None = None
+        self.updates = 0
+
+    def new_desired(self, desired_mps: float) -> None:
+        """A new desired speed (or a gait change): the next loop is designed afresh."""
+        self.desired_mps = float(desired_mps)
+        self.loop = None
+
+    def on_sample(self, t_s: float, state: np.ndarray, switcher: KinematicsSwitcher,
+                  ramping: bool, covered_until_s: float) -> bool:
+        """Take one measurement; return True when a gait change was planned."""
+        x = np.asarray(state, dtype=np.float64)
+        if x.shape != (5,) or not (math.isfinite(t_s) and np.all(np.isfinite(x))):
+            return False
+        if self.z_ref is None:
+            self.z_ref = float(x[0])
+        prev, self._prev = self._prev, (t_s, x)
+        if prev is None or t_s <= prev[0] or self.desired_mps is None:
+            return False
+        if ramping or switcher.state_at(t_s) is not SwitchState.FLYING:
+            self.loop = None
+            return False
+        period = float(switcher.target_genes[1])
+        k = math.floor(t_s / period + 1e-9)
+        t_k = k * period
+        if not prev[0] < t_k <= t_s:
+            return False
+        if self.loop is None:
+            if switcher.segments[-1].t_start_s > t_k:
+                return False
+            design = self.cache.get(switcher.target_genes)
+            if design is None:
+                return False
+            self.loop = PhugoidLoop(design, self.z_ref, self.desired_mps, self.max_input_rad)
+        w = (t_k - prev[0]) / (t_s - prev[0])
+        strobe = (1.0 - w) * prev[1] + w * x
+        genes = self.loop.update(strobe)
+        self.updates += 1
+        at = max(t_k + (self.loop.design.delay - 0.01) * period, covered_until_s)
+        return switcher.modulate(genes, at, self.blend_fraction * period)
+
+
+def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duration_s: float,
+                 initial_speed_mps: float = 11.0, loop: bool = True,
+                 disturbances: Sequence[Disturbance] = (), cache: DesignCache | None = None,
+                 max_input_rad: float = 0.02, zero_threshold_rad: float = math.radians(2.0),
+                 min_hold_s: float = 0.05, ramp_dwell_s: float = 2.0,
+                 lead_s: float = 0.05, horizon_s: float = 0.5) -> FlightSeries:
+    """Fly ``schedule`` ((t_s, desired m/s), first at 0) for ``duration_s`` on the simulator.
+
+    ``model`` is a gait model (``load_gait_model``). Returns the flight's series (one sample a
+    step; ``periods`` from the gaits flown, ``desired`` from the schedule).
+    """
+    cache = cache or DesignCache(horizon_s=horizon_s, lead_s=lead_s)
+    sim = Simulator()
+    sim.reset(initial_speed_mps)
+    dt = sim.protocol.dt_s
+    v0, _ = model.clamp_speed(schedule[0][1])  # type: ignore[attr-defined]
+    switcher = KinematicsSwitcher(model.kinematics(v0), zero_threshold_rad,  # type: ignore
+                                  min_hold_s)
+    plan = SpeedPlan(v0, model.edge_toward, 0.0, ramp_dwell_s, None)  # type: ignore
+    events = sorted([(float(t), 'speed', v) for t, v in schedule[1:]]
+                    + [(d.t_s, 'disturb', d) for d in disturbances], key=lambda e: e[0])
+    runner = PhugoidRunner(cache, max_input_rad)
+    runner.new_desired(v0)
+    rows: list[tuple[float, float, float, float]] = [(0.0, 0.0, 0.0, initial_speed_mps)]
+    periods: list[tuple[float, float]] = [(0.0, float(switcher.target_genes[1]))]
+    n_total = round(duration_s / dt)
+    while sim.steps < n_total and sim.status == 'ok':
+        t = sim.t_s
+        while events and events[0][0] <= t + 1e-9:
+            _, kind, value = events.pop(0)
+            if kind == 'speed':
+                desired, _ = model.clamp_speed(value)  # type: ignore[attr-defined]
+                target = plan.desire(desired)
+                switcher.command(model.kinematics(target), t + lead_s)  # type: ignore
+                runner.new_desired(desired)
+            elif isinstance(value, Disturbance):
+                _disturb(sim, value)
+        flying = switcher.state_at(t) is SwitchState.FLYING
+        step = plan.tick(t, switcher.segments[-1].t_start_s if flying else None,
+                         float(switcher.active_genes(t)[1]))
+        if step is not None:
+            switcher.command(model.kinematics(step.speed_mps), t + lead_s)  # type: ignore
+            runner.new_desired(runner.desired_mps or v0)
+        period = float(switcher.target_genes[1])
+        nxt = (math.floor(t / period + 0.5 * dt / period) + 1) * period
+        if events:
+            nxt = min(nxt, events[0][0])
+        n = min(max(1, round((nxt - t) / dt)), n_total - sim.steps)
+        start = sim.steps
+        ts = t + dt * np.arange(1, n + 1)
+        record = np.zeros((n, 6))
+        for i in range(n):
+            if fly_timeline(sim, switcher, 1) < 1:
+                break
+            y = record[i] = sim.state
+            if loop:
+                runner.on_sample(sim.t_s, y[1:], switcher, plan.goal_mps is not None,
+                                 sim.t_s + horizon_s)
+        done = sim.steps - start
+        for i in range(done):
+            rows.append((float(ts[i]), record[i, 0], record[i, 1], record[i, 3]))
+        switcher.advance(sim.t_s, keep_s=2.0)
+        report = switcher.pending_report(sim.t_s)
+        if report is not None and float(report[1]) != periods[-1][1]:
+            periods.append((sim.t_s, float(report[1])))
+    data = np.array(rows)
+    desired_list = [(float(t), float(model.clamp_speed(v)[0]))  # type: ignore[attr-defined]
+                    for t, v in schedule]
+    return FlightSeries(data[:, 0], data[:, 1], data[:, 2], data[:, 3], desired_list, periods,
+                        'step simulator')
+
+
+def _disturb(sim: Simulator, d: Disturbance) -> None:
+    sim.disturb(d.headwind_mps, d.updraft_mps, d.pitch_rate_kick_radps)

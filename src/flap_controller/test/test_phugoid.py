@@ -1,0 +1,106 @@
+"""The wingbeat phugoid loop: cross-fade switching, the disturbance, recovery on the simulator."""
+
+import math
+
+import numpy as np
+import pytest
+
+from flap_controller.core import analysis
+from flap_controller.core.gait_model import GaitModel, ParameterModel
+from flap_controller.core.phugoid_flight import Disturbance, fly_schedule
+from flap_controller.core.switching import KinematicsSwitcher, SwitchState
+from flap_sim.core.simulator import Simulator
+
+GA = np.array([0.22, 0.3, 0.02, 0.003, 0.56, -0.013, 0.15, 0.36])
+
+
+def test_modulate_cross_fades_at_a_zero_crossing_without_a_hold():
+    sw = KinematicsSwitcher(GA, math.radians(2), 0.05)
+    new = GA.copy()
+    new[0] += 0.02
+    new[2] -= 0.02
+    assert sw.modulate(new, 1.01, 0.15)
+    t1 = math.ceil(1.01 / 0.3) * 0.3  # the next rising zero of the dihedral
+    assert sw.segments[-1].t_start_s == pytest.approx(t1 + 0.15)
+    assert sw.state_at(t1 + 0.05) is SwitchState.FLYING  # no hold: the wings keep flapping
+    t = np.arange(0.5, 2.5, 1e-4)
+    q, qd, qdd = sw.sample(t)
+    assert np.all(np.isfinite(q)) and np.all(np.isfinite(qdd))
+    assert np.max(np.abs(np.diff(q, axis=0))) < 2e-3  # continuous positions
+    assert np.max(np.abs(np.diff(qd, axis=0))) < 0.05  # continuous rates (C1 at least)
+    assert abs(qd[np.searchsorted(t, t1 + 0.02), 0]) > 2.0  # the dihedral still moves
+    q_old, _, _ = KinematicsSwitcher(GA, 0.0, 0.05).sample(np.array([t1 - 0.1]))
+    q_new, _, _ = KinematicsSwitcher(new, 0.0, 0.05).sample(np.array([t1 + 0.2]))
+    np.testing.assert_allclose(sw.sample(np.array([t1 - 0.1]))[0], q_old)
+    np.testing.assert_allclose(sw.sample(np.array([t1 + 0.2]))[0], q_new)
+    other = GA.copy()
+    other[1] = 0.25
+    assert not sw.modulate(other, 2.0, 0.1)  # another period: only through command()
+    assert sw.command(other, t1 + 0.05) == 'scheduled'  # a switch after the blend, kept
+    assert sw.state_at(t1 + 0.05) is SwitchState.WAITING_ZERO
+    hold_start, _ = sw.switch_times()
+    assert hold_start >= t1 + 0.15  # the blend is flown to its end first
+
+
+def test_simulator_disturb_changes_the_state_and_refuses_bad_values():
+    sim = Simulator()
+    sim.reset(11.0)
+    before = sim.state
+    sim.disturb(headwind_mps=2.0, updraft_mps=1.0, pitch_rate_kick_radps=-0.5)
+    np.testing.assert_allclose(sim.state - before, [0, 0, 0, 2.0, -1.0, -0.5])
+    for kwargs, text in (({'headwind_mps': math.nan}, 'headwind_mps=nan'),
+                         ({'updraft_mps': 6.0}, 'updraft_mps=6.0 outside the allowed range '
+                                                '[-5, 5]'),
+                         ({'pitch_rate_kick_radps': True}, 'pitch_rate_kick_radps')):
+        with pytest.raises(ValueError, match=text.replace('[', r'\[').replace(']', r'\]')):
+            sim.disturb(**kwargs)
+    np.testing.assert_allclose(sim.state - before, [0, 0, 0, 2.0, -1.0, -0.5])
+
+
+def _demo_like_model():
+    """Linear fits through the demo's calibrated gaits at 11 and 15 m/s (fly within ~1 %)."""
+    g11 = [0.2195, 0.2961, 0.0187, 0.0031, 0.563, -0.0131, 0.1474, 0.3615]
+    g15 = [0.2221, 0.2302, -0.0165, 0.0007, 0.6929, -0.0064, 0.1261, 0.3825]
+    names = ('dihedral_amplitude_rad', 'period_s', 'inner_twist_offset_rad',
+             'inner_twist_amplitude_rad', 'inner_twist_phase', 'outer_twist_offset_rad',
+             'outer_twist_amplitude_rad', 'outer_twist_phase')
+    units = {'period_s': 's', 'inner_twist_phase': '1', 'outer_twist_phase': '1'}
+    params = {}
+    for n, a, b in zip(names, g11, g15, strict=True):
+        slope = (b - a) / 4.0
+        params[n] = ParameterModel(1, (a - 11.0 * slope, slope), units.get(n, 'rad'))
+    return GaitModel((11.0, 15.0), params)
+
+
+def test_closed_loop_recovers_from_a_gust_open_loop_does_not():
+    model = _demo_like_model()
+    gust = [Disturbance(8.0, headwind_mps=3.0, pitch_rate_kick_radps=0.3)]
+    results = {}
+    for loop in (True, False):
+        s = fly_schedule(model, [(0.0, 13.0)], 26.0, initial_speed_mps=13.0, loop=loop,
+                         disturbances=gust)
+        assert s.t_s[-1] == pytest.approx(26.0)
+        avg = analysis.wingbeat_average(s)
+        late = s.t_s >= 18.0  # 10 s after the gust
+        results[loop] = (float(np.nanmax(np.abs(avg[late] - 13.0))),
+                         float(np.ptp(s.z_m[s.t_s >= 8.0])))
+    closed, open_ = results[True], results[False]
+    assert closed[0] < 0.05 * 13.0, results  # back within +-5 % 10 s after the gust
+    assert open_[0] > 2.0 * closed[0], results  # the phugoid the loop damps
+    assert closed[1] < open_[1], results
+
+
+def test_step_metrics_residual_and_settling_to_desired():
+    t = np.arange(0.0, 40.0, 0.01)
+    v = np.where(t < 20.0, 11.0, 15.0 + np.cos(2 * np.pi * (t - 40.0) / 5.0))  # ends at a peak
+    x = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))])
+    z = np.where(t < 20.0, 0.0, -0.5 * (t - 20.0))
+    s = analysis.FlightSeries(t, x, z, v, [(0.0, 11.0), (20.0, 15.0)], [(0.0, 0.3)])
+    rows = analysis.step_rows(s, 20.0, 0.05)
+    assert rows[0].residual_ptp_mps < 0.1  # (the last sample already sees the next step)
+    assert rows[0].settling_time_s == 0.0 and rows[0].step_altitude_change_m == 0.0
+    assert 1.8 < rows[1].residual_ptp_mps < 2.05  # a +-1 m/s swing
+    assert math.isnan(rows[1].settling_time_s)  # never inside +-0.75 m/s for good
+    assert rows[1].step_altitude_change_m == pytest.approx(-10.0, abs=0.01)
+    assert rows[1].max_altitude_excursion_m == pytest.approx(10.0, abs=0.01)
+    assert rows[1].last_error_pct < 3.0
