@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
-# The main job, end to end through the ROS nodes: NSGA-II (both experiments, headless sim
-# instances), innovization analysis, constant-speed and in-flight-change flights through the
-# controller and simulator nodes (recorded to bags), then REPORT.md.
+# The main job, end to end through the ROS nodes: a probe for gait families (demo only), NSGA-II
+# (both experiments, headless sim instances), continuation of both ends of the front until no
+# level gait is found, innovization (branches found and fitted by the analysis itself), the
+# single-objective baseline and an independent check of the front, constant-speed and
+# in-flight-change flights through the controller and simulator nodes (recorded to bags), open
+# and closed loop, then REPORT.md.
 #   scripts/demo.sh            demo scale   -> results/demo
 #   scripts/demo.sh --paper    the paper's full protocol -> results/paper (resumable: run again)
 # A stage is skipped when its output is up to date (its stamp matches the hash of its inputs).
@@ -17,6 +20,8 @@ export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(( (RANDOM % 101) + 1 ))}
 export ROS_LOG_DIR=${ROS_LOG_DIR:-$PWD/build/ros_log}
 export FASTRTPS_DEFAULT_PROFILES_FILE=${FASTRTPS_DEFAULT_PROFILES_FILE:-$PWD/src/flap_sim/config/fastdds_fast_discovery.xml}
 SPEEDS=8,10,11,13,15,20,25
+CHECK_SPEEDS=10,13,20
+SEED=20090615
 SCHEDULE=0:11,20:15,40:8,60:20,80:11
 mkdir -p "$OUT"
 start=$(date +%s)
@@ -30,21 +35,6 @@ cat > "$OUT/pipeline.json" <<JSON
 {"mode": "$MODE", "config": "$CONFIG", "speeds": "$SPEEDS", "schedule": "$SCHEDULE", "backend": "ros"}
 JSON
 
-# 1. optimization: resumable; `flap resume` continues an interrupted run directory
-s=$(stamp "$CONFIG")
-if fresh "$OUT/optimize" "$s"; then
-  stage "optimization up to date ($OUT/optimize)"
-else
-  stage "optimization: NSGA-II, both experiments, ros backend ($CONFIG)"
-  if [ -f "$OUT/optimize/experiment.json" ] && [ "$(cat "$OUT/optimize/.config" 2>/dev/null)" = "$s" ]; then
-    $FLAP resume "$OUT/optimize"
-  else
-    rm -rf "$OUT/optimize"; mkdir -p "$OUT/optimize"; echo "$s" > "$OUT/optimize/.config"
-    $FLAP optimize --config "$CONFIG" --out "$OUT/optimize" --backend ros
-  fi
-  mark "$OUT/optimize" "$s"
-fi
-
 # run_stage DIR STAMP DESCRIPTION COMMAND...: run COMMAND unless DIR's stamp equals STAMP
 run_stage() {
   local dir=$1 s=$2 what=$3; shift 3
@@ -55,40 +45,93 @@ run_stage() {
   "$@"
   mark "$dir" "$s"
 }
+
+# 0. gait families (demo): a seeded probe of strata of the design box; its level and nearly level
+#    gaits open min_speed's initial population (the left arm's slow family is out of its reach
+#    otherwise; max_speed, whose arm the start's family holds, would only converge early onto
+#    them). The paper's protocol starts at random.
+SEEDING=()
+if [ "$MODE" = demo ]; then
+  run_stage "$OUT/families" "$(stamp <(echo "families 3000 $SEED"))" \
+    "gait families: Latin-hypercube probes of three strata of the design box" \
+    $FLAP families --samples 3000 --seed "$SEED" --out "$OUT/families"
+  SEEDING=(--seed-gaits "$OUT/families/families.csv" --seed-experiments min_speed)
+fi
+
+# 1. optimization: resumable; `flap resume` continues an interrupted run directory
+s=$(stamp "$CONFIG" "$OUT/families/.stamp")
+if fresh "$OUT/optimize" "$s"; then
+  stage "optimization up to date ($OUT/optimize)"
+else
+  stage "optimization: NSGA-II, both experiments, ros backend ($CONFIG)"
+  if [ -f "$OUT/optimize/experiment.json" ] && [ "$(cat "$OUT/optimize/.config" 2>/dev/null)" = "$s" ]; then
+    $FLAP resume "$OUT/optimize"
+  else
+    rm -rf "$OUT/optimize"; mkdir -p "$OUT/optimize"; echo "$s" > "$OUT/optimize/.config"
+    $FLAP optimize --config "$CONFIG" --out "$OUT/optimize" --backend ros "${SEEDING[@]}"
+  fi
+  mark "$OUT/optimize" "$s"
+fi
+
 MODEL=$OUT/analysis/model.yaml
 
-# 2. innovization
-run_stage "$OUT/analysis" "$(stamp "$OUT/optimize/.stamp")" \
-  "analysis: merged front, parameter models, model.yaml" \
-  $FLAP analyze "$OUT/optimize" --out "$OUT/analysis"
+# 2. continuation: the front is split into branches (gait families) and each end of each branch
+#    is walked outwards in 0.5 m/s steps, a minimum-power search per target started from that
+#    branch's gaits, until a target has no level gait even after three halvings of the step (the
+#    airspeed guards, 3 and 40 m/s, bound the walk), or its gait lies inside the U (another
+#    family flies that speed cheaper)
+run_stage "$OUT/extend" "$(stamp "$OUT/optimize/.stamp")" \
+  "continuation: both ends of the front walked until no level gait is found" \
+  $FLAP extend "$OUT/optimize" --branch-ends --low 3 --high 40 --step 0.5 --refine 3 --evaluations 960 \
+    --population 48 --seed "$SEED" --out "$OUT/extend"
 
-# 2b. the paper's single-objective baseline at fixed speeds, same evaluations per front point
+# 3. innovization: merged front, branches (gait families) found and fitted, model.yaml (one fit,
+#    or one per branch where the flight check shows one fit does not fly them all)
+run_stage "$OUT/analysis" "$(stamp "$OUT/extend/.stamp")" \
+  "analysis: merged front, branches, parameter models, model.yaml" \
+  $FLAP analyze "$OUT/optimize" "$OUT/extend" --out "$OUT/analysis"
+
+# 3b. the paper's single-objective baseline at fixed speeds: the evaluations NSGA-II spent, shared
+#     by the targets
 run_stage "$OUT/baseline" "$(stamp "$OUT/analysis/.stamp")" \
-  "baseline: single-objective GA at fixed target speeds" \
+  "baseline: single-objective GA at fixed target speeds, NSGA-II's evaluations shared" \
   $FLAP baseline --targets "$SPEEDS" --front "$OUT/analysis" --out "$OUT/baseline"
 
-# 2c. calibration: which speed the model's own gaits fly (batch engine, evaluation protocol);
+# 3c. front check: longer independent minimum-power searches at a few speeds, against the front
+run_stage "$OUT/front_check" "$(stamp "$OUT/analysis/.stamp" <(echo "$CHECK_SPEEDS"))" \
+  "front check: independent fixed-speed searches at $CHECK_SPEEDS m/s" \
+  $FLAP baseline --targets "$CHECK_SPEEDS" --evaluations 6000 --population 96 --seeded \
+    --front "$OUT/analysis" --out "$OUT/front_check"
+
+# 3d. calibration: which speed the model's own gaits fly (batch engine, evaluation protocol);
 #     the controller flies the calibrated model
 run_stage "$OUT/calibration" "$(stamp "$OUT/analysis/.stamp")" \
   "calibration: the model's gaits flown at 81 speed arguments, inverse stored in model.yaml" \
   $FLAP calibrate "$OUT/analysis/model.yaml" --out "$OUT/calibration"
 CALIBRATED=$OUT/calibration/model.yaml
 
-# 3. constant-speed flights through the nodes: the calibrated model, and the uncalibrated one
-#    (the paper's method) for comparison
+# 4. constant-speed flights through the nodes: the calibrated model, the uncalibrated one (the
+#    paper's method) and the closed loop
 run_stage "$OUT/fly" "$(stamp "$OUT/calibration/.stamp" <(echo "$SPEEDS"))" \
   "flights at $SPEEDS m/s, calibrated model (sim + controller + recorder nodes)" \
-  $FLAP fly --model "$CALIBRATED" --speeds "$SPEEDS" --out "$OUT/fly"
+  $FLAP fly --model "$CALIBRATED" --speeds "$SPEEDS" --jobs 2 --out "$OUT/fly"
 run_stage "$OUT/fly_uncalibrated" "$(stamp "$OUT/analysis/.stamp" <(echo "$SPEEDS"))" \
   "flights at $SPEEDS m/s, uncalibrated model" \
-  $FLAP fly --model "$MODEL" --speeds "$SPEEDS" --out "$OUT/fly_uncalibrated"
+  $FLAP fly --model "$MODEL" --speeds "$SPEEDS" --jobs 2 --out "$OUT/fly_uncalibrated"
+run_stage "$OUT/fly_closed" "$(stamp "$OUT/calibration/.stamp" <(echo "$SPEEDS closed"))" \
+  "flights at $SPEEDS m/s, closed loop (120 s)" \
+  $FLAP fly --model "$CALIBRATED" --speeds "$SPEEDS" --closed-loop --duration 120 --jobs 2 \
+    --out "$OUT/fly_closed"
 
-# 4. in-flight changes
+# 5. in-flight changes, open and closed loop
 run_stage "$OUT/transitions" "$(stamp "$OUT/calibration/.stamp" <(echo "$SCHEDULE"))" \
   "in-flight speed changes $SCHEDULE" \
   $FLAP fly --model "$CALIBRATED" --schedule "$SCHEDULE" --out "$OUT/transitions"
+run_stage "$OUT/transitions_closed" "$(stamp "$OUT/calibration/.stamp" <(echo "$SCHEDULE closed"))" \
+  "in-flight speed changes $SCHEDULE, closed loop" \
+  $FLAP fly --model "$CALIBRATED" --schedule "$SCHEDULE" --closed-loop --out "$OUT/transitions_closed"
 
-# 5. report
+# 6. report
 stage "report"
 $FLAP report "$OUT"
 printf '\n%s pipeline finished in %ds: %s/REPORT.md\n' "$MODE" "$(( $(date +%s) - start ))" "$OUT"

@@ -33,6 +33,7 @@ setup(
             'baseline = flap_optimizer.innovization.cli:register_baseline',
             'extend = flap_optimizer.innovization.cli:register_extend',
             'calibrate = flap_optimizer.innovization.cli:register_calibrate',
+            'families = flap_optimizer.innovization.cli:register_families',
         ],
     },
 )

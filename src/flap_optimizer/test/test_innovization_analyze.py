@@ -8,10 +8,10 @@ import logging
 import numpy as np
 import pytest
 
+from flap_controller.core.gait_model_file import load_gait_model
 from flap_optimizer.innovization.analyze import OUTPUT_FILES, analyze
 from flap_optimizer.innovization.cli import register_analyze
 from flap_optimizer.innovization.paper import PAPER_DEGREES
-from flap_sim.core.gait_model import load_gait_model
 from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER, GENE_NAMES
 
 #: Degree of each gene's synthetic law (in gene order).

@@ -5,10 +5,11 @@ import argparse
 import numpy as np
 import pytest
 
+from flap_controller.core.gait_model import GaitModel, ParameterModel
+from flap_controller.core.gait_model_file import load_gait_model
 from flap_optimizer.innovization.calibrate import calibrate_model, write_calibration_csv
 from flap_optimizer.innovization.cli import register_calibrate
 from flap_optimizer.innovization.figures import plot_calibration
-from flap_sim.core.gait_model import GaitModel, ParameterModel, load_gait_model
 from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER, GENE_NAMES
 from flap_sim.core.protocol import EvaluationProtocol, EvaluationResult
 
@@ -83,7 +84,7 @@ def test_calibrate_command_with_the_real_engine(tmp_path):
     engine (a 2 s protocol, so that it runs in a second) gives an increasing calibration."""
     import math
 
-    from flap_sim.core.gait_model import save_gait_model
+    from flap_controller.core.gait_model_file import save_gait_model
 
     gait = [math.radians(30.0), 0.25, math.radians(2.0), math.radians(10.0), 0.25,
             math.radians(1.0), math.radians(15.0), 0.3]
@@ -107,7 +108,8 @@ def test_calibrate_command_with_the_real_engine(tmp_path):
 def test_cli_calibrates_several_models_into_one_piecewise_model(tmp_path):
     import math
 
-    from flap_sim.core.gait_model import PiecewiseGaitModel, save_gait_model
+    from flap_controller.core.gait_model import PiecewiseGaitModel
+    from flap_controller.core.gait_model_file import save_gait_model
 
     gait = [math.radians(30.0), 0.25, math.radians(2.0), math.radians(10.0), 0.25,
             math.radians(1.0), math.radians(15.0), 0.3]
@@ -134,5 +136,17 @@ def test_cli_calibrates_several_models_into_one_piecewise_model(tmp_path):
     assert {round(float(model.kinematics(v)[1]), 3) for v in (lo, hi)} == {0.25, 0.22}
     args = parser.parse_args(['calibrate', str(tmp_path / 'cal' / 'model.yaml'), '--out',
                               str(tmp_path / 'again')])
-    with pytest.raises(ValueError, match='already piecewise'):
+    with pytest.raises(ValueError, match='piece 0: already calibrated'):
         args.func(args)
+    # an uncalibrated piecewise model (flap analyze of a front with branches) is calibrated
+    # piece by piece into the same layout
+    pieces = tuple(load_gait_model(tmp_path / n / 'model.yaml') for n in ('slow', 'fast'))
+    save_gait_model(PiecewiseGaitModel(pieces, {}), tmp_path / 'pw' / 'model.yaml')
+    args = parser.parse_args(['calibrate', str(tmp_path / 'pw' / 'model.yaml'), '--out',
+                              str(tmp_path / 'pwcal'), '--points', '3', '--duration-s', '2',
+                              '--window-s', '1'])
+    assert args.func(args) == 0
+    combined = load_gait_model(tmp_path / 'pwcal' / 'model.yaml')
+    assert isinstance(combined, PiecewiseGaitModel) and len(combined.pieces) == 2
+    assert all(p.calibration is not None for p in combined.pieces)
+    assert (tmp_path / 'pwcal' / 'piece1' / 'calibration.csv').is_file()

@@ -1,6 +1,7 @@
 """Tests of the front extension (innovization.extend): targets, continuation, run directories."""
 
 import csv
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -14,6 +15,7 @@ from flap_optimizer.innovization.extend import (
 )
 from flap_optimizer.innovization.front import merge_fronts
 from flap_optimizer.innovization.runs import FRONT_COLUMNS, load_run_dir
+from flap_optimizer.innovization.walks import extend_branch_ends
 from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER
 from flap_sim.core.protocol import EvaluationResult
 
@@ -115,6 +117,14 @@ def test_a_side_stops_at_its_first_infeasible_target_and_writes_no_nan(tmp_path)
     assert [r['found'] for r in rows if r['experiment'] == 'max_speed'] == ['True', 'True',
                                                                              'False']
     assert load_run_dir(tmp_path / 'ext' / 'max_speed' / f'run{EXTENSION_RUN}').n_points == 2
+    stops = json.loads((tmp_path / 'ext' / 'extension.json').read_text())['sides']
+    fast = stops['max_speed']
+    assert fast['stopped_at_target_mps'] == 19.0 and fast['reached'] == 2
+    assert fast['stop_reason'] == 'no level gait at 19 m/s'
+    assert fast['furthest_speed_mps'] == pytest.approx(18.0, abs=0.25)
+    assert fast['evaluations'] == sum(r.evaluations for r in sides['max_speed'])
+    slow = stops['min_speed']  # 11.5 reached: the walk ended at its bound, not at a failure
+    assert slow['stopped_at_target_mps'] is None and 'bound' in slow['stop_reason']
 
 
 class TwoFamilyEvaluator(SyntheticEvaluator):
@@ -168,3 +178,76 @@ def test_a_walk_searches_its_targets_in_order_as_one_experiment(tmp_path):
     with pytest.raises(ValueError, match=r'allowed range \[3, 40\] m/s'):
         extend_front(front, tmp_path / 'bad', SyntheticEvaluator(), settings,
                      walk=('min_speed', [11.0, float('nan')]))
+
+
+def test_refinement_halves_the_step_before_a_side_ends(tmp_path):
+    evaluator = SyntheticEvaluator(v_max=18.2)
+    settings = ExtendSettings(low_mps=11.5, high_mps=19.0, evaluations=96, population=24,
+                              refinements=2)
+    sides = extend_front(_front_csv(tmp_path), tmp_path / 'ext', evaluator, settings)
+    assert [(r.target_mps, r.found) for r in sides['max_speed']] == [
+        (17.0, True), (18.0, True), (19.0, False), (18.5, False), (18.25, True), (18.5, False)]
+    stops = json.loads((tmp_path / 'ext' / 'extension.json').read_text())['sides']
+    assert stops['max_speed']['stopped_at_target_mps'] == 18.5
+    assert stops['max_speed']['reached'] == 3
+    with pytest.raises(ValueError, match=r'refinements=21 outside the allowed range \[0, 20\]'):
+        ExtendSettings(refinements=21)
+
+
+def _law(family, v):
+    v = np.atleast_1d(np.asarray(v, float))
+    one = np.ones_like(v)
+    if family == 'slow':
+        return np.stack([0.65 * one, 0.22 * one, 0.15 * one, 0.3 * one, 0.2 * one,
+                         0.02 * (v - 8.0), 0.3 * one, 0.25 * one], axis=1)
+    return np.stack([0.2 * one, 0.3 * one, 0.0 * one, 0.1 * one, 0.5 * one,
+                     -0.012 * (v - 10.0), 0.1 * one, 0.5 * one], axis=1)
+
+
+class Families:
+    """Two families, each level only near its own law and in its own speed range: the slow one
+    at 7.5-12 m/s for 300 - 18 v W, the cruise one at 9.8-17 m/s for 14 + 0.5 (v - 10)^2 W."""
+
+    def __call__(self, genes):
+        out = []
+        for g in np.atleast_2d(genes):
+            family = 'slow' if g[0] > 0.45 else 'fast'
+            v = 8.0 + g[5] / 0.02 if family == 'slow' else 10.0 - g[5] / 0.012
+            lo, hi, p = ((7.5, 12.0, 300.0 - 18.0 * v) if family == 'slow'
+                         else (9.8, 17.0, 14.0 + 0.5 * (v - 10.0) ** 2))
+            near = np.max(np.abs(np.delete(g - _law(family, v)[0], [4, 5, 7]))) < 0.15
+            ok = near and lo <= v <= hi
+            out.append(EvaluationResult(
+                speed_mps=float(v), power_w=float(p), net_power_w=float(p),
+                altitude_change_m=0.0, altitude_band_m=0.5 if ok else 3.0, window_s=20.0,
+                violation=0.0 if ok else 2.0, status='ok' if ok else 'not_level'))
+        return out
+
+
+def test_branch_ends_walk_the_interior_ends_too_and_stop_inside_the_u(tmp_path):
+    v_slow, v_fast = np.linspace(8.0, 9.0, 10), np.linspace(11.0, 15.0, 12)
+    path = tmp_path / 'merged_front.csv'
+    with path.open('w', newline='') as handle:
+        writer = csv.writer(handle)
+        writer.writerow([*FRONT_COLUMNS, 'run'])
+        for family, speeds in (('slow', v_slow), ('fast', v_fast)):
+            for g, v, r in zip(_law(family, speeds), speeds, Families()(_law(family, speeds)),
+                               strict=True):
+                writer.writerow([*g, v, r.power_w, 'x/run0'])
+    settings = ExtendSettings(low_mps=7.0, high_mps=18.0, step_mps=0.5, evaluations=960,
+                              population=48)
+    walks = extend_branch_ends(path, tmp_path / 'ext', Families(), settings)
+    assert list(walks) == ['branch1 down', 'branch0 up', 'branch0 down', 'branch1 up']
+    down = [(r.target_mps, r.found) for r in walks['branch1 down'][1]]
+    assert down[:2] == [(10.5, True), (10.0, True)] and down[-1] == (9.5, False)
+    up = walks['branch0 up'][1]  # the slow family flies 10 m/s, but the cruise one cheaper
+    assert up[-1].found and up[-1].extra['inside_u']
+    assert [(r.target_mps, r.found) for r in walks['branch1 up'][1]][-2:] == [(17.0, True),
+                                                                               (17.5, False)]
+    info = json.loads((tmp_path / 'ext' / 'extension.json').read_text())['sides']
+    assert 'inside the U' in info['branch0 up']['stop_reason']
+    assert info['branch1 down']['furthest_speed_mps'] == pytest.approx(10.0, abs=0.25)
+    merged = merge_fronts([load_run_dir(tmp_path / 'ext' / e / f'run{EXTENSION_RUN}')
+                           for e in ('max_speed', 'min_speed')])
+    assert merged.speed_mps.min() < 7.8 and merged.speed_mps.max() > 16.0
+    assert 'nan' not in (tmp_path / 'ext' / 'extension.csv').read_text().lower()

@@ -14,13 +14,13 @@ A spec file has up to six sections, every key optional, unknown keys rejected::
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from flap_sim.core.checks import check_choice, check_float, check_int, check_keys
 from flap_sim.core.protocol import EvaluationProtocol
 
 #: The two searches of the paper, each against minimum power.
@@ -29,22 +29,9 @@ BACKENDS: tuple[str, ...] = ('ros', 'local')
 INITIAL_POPULATIONS: tuple[str, ...] = ('random', 'seeded')
 
 
-def _check_range(name: str, value: float, lo: float, hi: float) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ValueError(f'{name} must be a finite number in [{lo:g}, {hi:g}], got {value!r}')
-    if not lo <= value <= hi:
-        raise ValueError(f'{name}={value!r} outside the allowed range [{lo:g}, {hi:g}]')
-
-
-def _check_int(name: str, value: int, lo: int, hi: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ValueError(f'{name} must be an integer in [{lo}, {hi}], got {value!r}')
-    _check_range(name, value, lo, hi)
-
-
-def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
-    if value not in choices:
-        raise ValueError(f'{name}={value!r} not one of {", ".join(choices)}')
+def _store_int(obj: Any, attr: str, where: str, lo: int, hi: int) -> None:
+    """Check the integer field ``attr`` of the frozen ``obj``; store it as an int (3.0 -> 3)."""
+    object.__setattr__(obj, attr, check_int(f'{where}.{attr}', getattr(obj, attr), lo, hi))
 
 
 @dataclass(frozen=True)
@@ -61,17 +48,32 @@ class AlgorithmConfig:
     mutation_eta: float = 15.0
     mutation_prob_var: float = 0.1
     initial_population: str = 'random'
+    #: front.csv-style file of gaits that open a seeded initial population (``flap families``)
+    seed_gaits: str = ''
+    #: the experiments whose runs the seed gaits join (empty: every experiment)
+    seed_experiments: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         """Validate; errors name the field and its allowed range."""
-        _check_int('algorithm.population', self.population, 4, 100_000)
-        _check_int('algorithm.generations', self.generations, 1, 1_000_000)
-        _check_range('algorithm.crossover_prob', self.crossover_prob, 0.0, 1.0)
-        _check_range('algorithm.crossover_eta', self.crossover_eta, 0.0, 1000.0)
-        _check_range('algorithm.mutation_eta', self.mutation_eta, 0.0, 1000.0)
-        _check_range('algorithm.mutation_prob_var', self.mutation_prob_var, 0.0, 1.0)
-        _check_choice('algorithm.initial_population', self.initial_population,
-                      INITIAL_POPULATIONS)
+        _store_int(self, 'population', 'algorithm', 4, 100_000)
+        _store_int(self, 'generations', 'algorithm', 1, 1_000_000)
+        check_float('algorithm.crossover_prob', self.crossover_prob, 0.0, 1.0)
+        check_float('algorithm.crossover_eta', self.crossover_eta, 0.0, 1000.0)
+        check_float('algorithm.mutation_eta', self.mutation_eta, 0.0, 1000.0)
+        check_float('algorithm.mutation_prob_var', self.mutation_prob_var, 0.0, 1.0)
+        check_choice('algorithm.initial_population', self.initial_population,
+                     INITIAL_POPULATIONS)
+        if isinstance(self.seed_experiments, str) or not isinstance(self.seed_experiments,
+                                                                   (list, tuple)):
+            raise ValueError('algorithm.seed_experiments must be a list of experiments, got '
+                             f'{self.seed_experiments!r}')
+        object.__setattr__(self, 'seed_experiments', tuple(self.seed_experiments))
+        for name in self.seed_experiments:
+            check_choice('algorithm.seed_experiments', name, EXPERIMENTS)
+        if not isinstance(self.seed_gaits, str):
+            raise ValueError(f'algorithm.seed_gaits={self.seed_gaits!r} must be a file path')
+        if self.seed_gaits and self.initial_population != 'seeded':
+            raise ValueError('algorithm.seed_gaits needs algorithm.initial_population: seeded')
 
 
 @dataclass(frozen=True)
@@ -89,11 +91,11 @@ class RunsConfig:
                              f'got {self.experiments!r}')
         object.__setattr__(self, 'experiments', tuple(self.experiments))
         for name in self.experiments:
-            _check_choice('runs.experiments', name, EXPERIMENTS)
+            check_choice('runs.experiments', name, EXPERIMENTS)
         if len(set(self.experiments)) != len(self.experiments):
             raise ValueError(f'runs.experiments has duplicates: {self.experiments!r}')
-        _check_int('runs.runs', self.runs, 1, 1000)
-        _check_int('runs.master_seed', self.master_seed, 0, 2**63 - 1)
+        _store_int(self, 'runs', 'runs', 1, 1000)
+        _store_int(self, 'master_seed', 'runs', 0, 2**63 - 1)
 
 
 @dataclass(frozen=True)
@@ -113,13 +115,13 @@ class EvaluationConfig:
 
     def __post_init__(self) -> None:
         """Validate; errors name the field and its allowed range."""
-        _check_choice('evaluation.backend', self.backend, BACKENDS)
-        _check_int('evaluation.instances', self.instances, 0, 256)
-        _check_int('evaluation.threads', self.threads, 0, 256)
-        _check_int('evaluation.chunk_size', self.chunk_size, 0, 100_000)
-        _check_range('evaluation.goal_timeout_s', self.goal_timeout_s, 1.0, 86_400.0)
-        _check_int('evaluation.retries', self.retries, 0, 100)
-        _check_range('evaluation.server_wait_s', self.server_wait_s, 0.1, 3600.0)
+        check_choice('evaluation.backend', self.backend, BACKENDS)
+        _store_int(self, 'instances', 'evaluation', 0, 256)
+        _store_int(self, 'threads', 'evaluation', 0, 256)
+        _store_int(self, 'chunk_size', 'evaluation', 0, 100_000)
+        check_float('evaluation.goal_timeout_s', self.goal_timeout_s, 1.0, 86_400.0)
+        _store_int(self, 'retries', 'evaluation', 0, 100)
+        check_float('evaluation.server_wait_s', self.server_wait_s, 0.1, 3600.0)
 
 
 @dataclass(frozen=True)
@@ -137,10 +139,10 @@ class HypervolumeConfig:
 
     def __post_init__(self) -> None:
         """Validate; errors name the field and its allowed range."""
-        _check_range('hypervolume.speed_min_mps', self.speed_min_mps, 0.0, 100.0)
-        _check_range('hypervolume.speed_max_mps', self.speed_max_mps, self.speed_min_mps + 1e-6,
-                     1000.0)
-        _check_range('hypervolume.power_ref_w', self.power_ref_w, 1e-6, 1e6)
+        check_float('hypervolume.speed_min_mps', self.speed_min_mps, 0.0, 100.0)
+        check_float('hypervolume.speed_max_mps', self.speed_max_mps, self.speed_min_mps + 1e-6,
+                    1000.0)
+        check_float('hypervolume.power_ref_w', self.power_ref_w, 1e-6, 1e6)
 
 
 @dataclass(frozen=True)
@@ -163,6 +165,7 @@ class ExperimentConfig:
         """Plain-data form (YAML/JSON) that :func:`config_from_mapping` reads back."""
         out = dataclasses.asdict(self)
         out['runs']['experiments'] = list(self.runs.experiments)
+        out['algorithm']['seed_experiments'] = list(self.algorithm.seed_experiments)
         return out
 
     def with_overrides(self, **overrides: Any) -> ExperimentConfig:
@@ -187,10 +190,7 @@ def _section(name: str, cls: type, values: Any) -> Any:
         values = {}
     if not isinstance(values, dict):
         raise ValueError(f'{name} must be a mapping, got {values!r}')
-    known = {f.name for f in fields(cls)}
-    for key in values:
-        if key not in known:
-            raise ValueError(f'unknown key {name}.{key} (allowed: {", ".join(sorted(known))})')
+    check_keys(name, values, (f.name for f in fields(cls)))
     kwargs = dict(values)
     if cls is RunsConfig and isinstance(kwargs.get('experiments'), list):
         kwargs['experiments'] = tuple(kwargs['experiments'])
@@ -215,9 +215,7 @@ def config_from_mapping(data: Any) -> ExperimentConfig:
         data = {}
     if not isinstance(data, dict):
         raise ValueError(f'an experiment spec must be a mapping, got {type(data).__name__}')
-    for key in data:
-        if key not in _SECTIONS and key != 'aircraft':
-            raise ValueError(f'unknown key {key} (allowed: aircraft, {", ".join(_SECTIONS)})')
+    check_keys('experiment spec', data, ('aircraft', *_SECTIONS))
     kwargs: dict[str, Any] = {name: _section(name, cls, data.get(name))
                               for name, cls in _SECTIONS.items()}
     return ExperimentConfig(aircraft=data.get('aircraft'), **kwargs)

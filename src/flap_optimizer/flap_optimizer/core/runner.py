@@ -1,12 +1,13 @@
 """One NSGA-II run driven by ask/tell: evaluate, archive, checkpoint, report, resume.
 
 Output of a run (DIR/<experiment>/run<k>/): run.json, archive.csv, front.csv,
-hypervolume.csv, hypervolume.png, run.mcap/ (bag, written from generations.journal at the
+hypervolume.csv, hypervolume.png, bag/ (rosbag2 bag, written from generations.journal at the
 end), checkpoint.pkl (after every generation, atomic).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import time
@@ -23,10 +24,17 @@ from pymoo.operators.mutation.pm import PM
 from pymoo.operators.sampling.rnd import FloatRandomSampling
 from pymoo.problems.static import StaticProblem
 
-from flap_optimizer.core.archive import JOURNAL_NAME, ArchiveWriter, GenerationJournal, write_front
+from flap_optimizer.core.archive import (
+    BAG_NAME,
+    JOURNAL_NAME,
+    ArchiveWriter,
+    GenerationJournal,
+    write_front,
+)
 from flap_optimizer.core.backend import Backend
 from flap_optimizer.core.checkpoint import CHECKPOINT_NAME, load_checkpoint, save_checkpoint
 from flap_optimizer.core.config import ExperimentConfig, config_from_mapping, same_results_config
+from flap_optimizer.core.families import load_seed_gaits
 from flap_optimizer.core.hypervolume import normalized_hypervolume, plot_history, write_history
 from flap_optimizer.core.problem import GaitProblem, non_dominated_mask, objectives
 from flap_optimizer.core.progress import Progress, Timing
@@ -46,17 +54,38 @@ def run_dir(out_dir: Path, experiment: str, run: int) -> Path:
     return Path(out_dir) / experiment / f'run{run}'
 
 
-def build_algorithm(config: ExperimentConfig, seed: int) -> NSGA2:
-    """NSGA-II with the configured SBX / polynomial mutation and initial population."""
+def _file_sha256(path: str) -> str | None:
+    """SHA-256 of the seed-gait file a run started from (None: no file)."""
+    if not path:
+        return None
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def build_algorithm(config: ExperimentConfig, seed: int, experiment: str = '') -> NSGA2:
+    """NSGA-II with the configured SBX / polynomial mutation and initial population.
+
+    The seed gaits (``algorithm.seed_gaits``) join the initial population of the experiments
+    named in ``algorithm.seed_experiments`` (all of them when it is empty).
+    """
     alg = config.algorithm
     if alg.initial_population == 'seeded':
-        sampling: Any = seeded_population(alg.population, seed)
+        wanted = not alg.seed_experiments or experiment in alg.seed_experiments
+        gaits = load_seed_gaits(alg.seed_gaits) if alg.seed_gaits and wanted else None
+        sampling: Any = seeded_population(alg.population, seed, seed_gaits=gaits)
     else:
         sampling = FloatRandomSampling()
     return NSGA2(pop_size=alg.population, sampling=sampling,
                  crossover=SBX(prob=alg.crossover_prob, eta=alg.crossover_eta),
                  mutation=PM(prob=1.0, prob_var=alg.mutation_prob_var, eta=alg.mutation_eta),
                  eliminate_duplicates=True, seed=seed)
+
+
+class Interrupted(Exception):
+    """A run stopped on request (SIGINT/SIGTERM set the stop flag): every generation finished
+    before it is checkpointed, and ``flap resume`` continues from there."""
 
 
 @dataclass
@@ -96,7 +125,7 @@ class Run:
 
     # ------------------------------------------------------------------ state
     def _fresh_state(self) -> dict[str, Any]:
-        algorithm = build_algorithm(self.config, self.seed)
+        algorithm = build_algorithm(self.config, self.seed, self.experiment)
         algorithm.setup(self.problem)
         return {'experiment': self.experiment, 'run': self.run, 'seed': self.seed,
                 'master_seed': self.config.runs.master_seed, 'config': self.config.to_dict(),
@@ -206,7 +235,7 @@ class Run:
         plot_history(self.dir / 'hypervolume.png', state['hv_history'],
                      f'{self.experiment} run {self.run}')
         if self.bag_writer is not None:
-            self.bag_writer(self.dir / JOURNAL_NAME, self.dir / 'run.mcap')
+            self.bag_writer(self.dir / JOURNAL_NAME, self.dir / BAG_NAME)
         self._write_run_json(state, status='complete')
 
     def _write_run_json(self, state: dict[str, Any], status: str) -> None:
@@ -219,6 +248,7 @@ class Run:
                     'objectives': ['-speed_mps' if self.experiment == 'max_speed'
                                    else 'speed_mps', 'power_w'],
                     **self.config.hypervolume.__dict__},
+                'seed_gaits_sha256': _file_sha256(self.config.algorithm.seed_gaits),
                 'backend': self.backend.name, 'config': self.config.to_dict(),
                 'timing': state['timing'].as_dict(), **provenance()}
         tmp = self.dir / 'run.json.tmp'

@@ -20,8 +20,17 @@ def run_seed(master_seed: int, experiment: str, run: int) -> int:
     return int(seq.generate_state(1, dtype=np.uint32)[0])
 
 
-def seeded_population(n: int, seed: int, near_trim_fraction: float = 0.5) -> np.ndarray:
+#: The largest share of an initial population that given seed gaits may take.
+SEED_GAIT_SHARE = 0.25
+
+
+def seeded_population(n: int, seed: int, near_trim_fraction: float = 0.5,
+                      seed_gaits: np.ndarray | None = None) -> np.ndarray:
     """An (n, 8) initial population: Latin hypercube over the box plus gaits near glide trim.
+
+    ``seed_gaits`` (m, 8), e.g. the seeds of ``flap families``: the first
+    ``min(m, SEED_GAIT_SHARE * n)`` of them come first, and the rest of the population is drawn
+    as below with those proportions.
 
     Off by default (``algorithm.initial_population: seeded``). A fraction ``near_trim_fraction``
     of the individuals is drawn around the unpowered glide trim: twist offsets within +-3 deg
@@ -29,6 +38,11 @@ def seeded_population(n: int, seed: int, near_trim_fraction: float = 0.5) -> np.
     twist amplitudes, any period and phases; the rest is a Latin hypercube over the whole box,
     so the search still sees everything.
     """
+    given = np.zeros((0, 8))
+    if seed_gaits is not None:
+        given = np.asarray(seed_gaits, dtype=np.float64).reshape(-1, 8)
+        given = given[:int(SEED_GAIT_SHARE * n)]
+        n -= given.shape[0]
     rng = np.random.default_rng(seed)
     n_trim = int(round(n * near_trim_fraction))
     n_lhs = n - n_trim
@@ -47,5 +61,5 @@ def seeded_population(n: int, seed: int, near_trim_fraction: float = 0.5) -> np.
     trim[:, 5] = rng.uniform(-3 * deg, 3 * deg, n_trim)   # outer twist offset
     trim[:, 6] = rng.uniform(0.0, 15 * deg, n_trim)       # outer twist amplitude
     trim[:, 7] = rng.random(n_trim)                       # outer twist phase
-    x = np.vstack([lhs, trim])
+    x = np.vstack([given, lhs, trim])
     return np.clip(x, lo, hi)

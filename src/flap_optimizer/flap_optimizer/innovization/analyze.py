@@ -2,7 +2,7 @@
 
 Outputs in ``out_dir``: summary.json, merged_front.csv (the merged Pareto set), front.png
 (Fig. 1), parameters.png (Fig. 2), coefficients.csv and coefficients.md (Fig. 5), model.yaml
-(the gait model a controller loads with ``flap_sim.core.gait_model.load_gait_model``).
+(the gait model a controller loads with ``flap_controller.core.gait_model.load_gait_model``).
 """
 
 from __future__ import annotations
@@ -16,6 +16,16 @@ from typing import Any
 
 import numpy as np
 
+from flap_controller.core.gait_model import AnyGaitModel
+from flap_controller.core.gait_model_file import save_gait_model
+from flap_optimizer.innovization.baseline import Evaluator
+from flap_optimizer.innovization.branches import (
+    check_speeds,
+    choose_model,
+    describe,
+    split_branches,
+    sub_front,
+)
 from flap_optimizer.innovization.figures import plot_front, plot_parameters
 from flap_optimizer.innovization.front import MergedFront, merge_fronts
 from flap_optimizer.innovization.models import (
@@ -32,7 +42,6 @@ from flap_optimizer.innovization.report import (
     write_summary,
 )
 from flap_optimizer.innovization.runs import RunFront, discover
-from flap_sim.core.gait_model import GaitModel, save_gait_model
 
 LOG = logging.getLogger(__name__)
 
@@ -47,14 +56,20 @@ class AnalysisResult:
 
     front: MergedFront
     fits: dict[str, ParameterFits]
-    model: GaitModel
+    model: AnyGaitModel
     summary: dict[str, Any]
     files: dict[str, Path]
 
 
 def analyze_runs(runs: Sequence[RunFront], out_dir: str | Path,
-                 settings: FitSettings | None = None) -> AnalysisResult:
-    """Merge ``runs``, fit the models and write every output file into ``out_dir``."""
+                 settings: FitSettings | None = None,
+                 evaluator: Evaluator | None = None) -> AnalysisResult:
+    """Merge ``runs``, fit the models and write every output file into ``out_dir``.
+
+    The front is split into branches (``branches.split_branches``); with more than one, each
+    branch is fitted too, and ``evaluator`` (the batch engine) decides by flying whether the
+    exported model is the single fit or the piecewise one (``branches.choose_model``).
+    """
     settings = settings or FitSettings()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -64,6 +79,15 @@ def analyze_runs(runs: Sequence[RunFront], out_dir: str | Path,
     fits = fit_parameters(front, settings)
     model = gait_model_from_fits(front, fits, settings)
     summary = build_summary(front, fits, settings)
+    parts = split_branches(front)
+    pieces = [model] if len(parts) == 1 else [
+        gait_model_from_fits(sub, fit_parameters(sub, settings), settings)
+        for sub in (sub_front(front, b) for b in parts)]
+    model_single = model
+    chosen, choice = choose_model(model, pieces, check_speeds(front, parts), evaluator)
+    summary['branches'] = describe(front, parts)
+    summary['model_choice'] = choice
+    LOG.info('%d branch(es); model: %s (%s)', len(parts), choice['chosen'], choice['reason'])
     files = {
         'summary.json': write_summary(summary, out / 'summary.json'),
         'merged_front.csv': write_merged_front_csv(front, out / 'merged_front.csv'),
@@ -73,17 +97,21 @@ def analyze_runs(runs: Sequence[RunFront], out_dir: str | Path,
         'coefficients.md': write_coefficients_md(front, fits, summary,
                                                  out / 'coefficients.md'),
     }
-    save_gait_model(model, out / 'model.yaml')
+    save_gait_model(chosen, out / 'model.yaml')
     files['model.yaml'] = out / 'model.yaml'
+    if chosen is not model_single:
+        save_gait_model(model_single, out / 'model_single_fit.yaml')
+        files['model_single_fit.yaml'] = out / 'model_single_fit.yaml'
     LOG.info('minimum power %.2f W at %.2f m/s; wrote %s', summary['min_power_w'],
              summary['min_power_speed_mps'], out)
-    return AnalysisResult(front=front, fits=fits, model=model, summary=summary, files=files)
+    return AnalysisResult(front=front, fits=fits, model=chosen, summary=summary, files=files)
 
 
 def analyze(paths: Sequence[str | Path], out_dir: str | Path,
             settings: FitSettings | None = None,
             speed_range: tuple[float, float] | None = None,
-            power_range: tuple[float, float] | None = None) -> AnalysisResult:
+            power_range: tuple[float, float] | None = None,
+            evaluator: Evaluator | None = None) -> AnalysisResult:
     """Discover runs under ``paths`` (run dirs, parents, bags) and analyse them.
 
     ``speed_range`` and ``power_range`` = (lo, hi) keep only the runs' points inside that box
@@ -112,4 +140,4 @@ def analyze(paths: Sequence[str | Path], out_dir: str | Path,
             raise ValueError('no front point inside ' + ' and '.join(
                 f'{name} [{lo:g}, {hi:g}]' for (lo, hi), name in box))
         runs = kept
-    return analyze_runs(runs, out_dir, settings)
+    return analyze_runs(runs, out_dir, settings, evaluator)

@@ -176,14 +176,23 @@ def optimize_target(target_mps: float, evaluator: Evaluator, settings: BaselineS
 
 def run_baselines(targets_mps: Sequence[float], evaluator: Evaluator,
                   settings: BaselineSettings, front_speed_mps: np.ndarray | None = None,
-                  front_power_w: np.ndarray | None = None) -> list[BaselineResult]:
-    """Run ``optimize_target`` for every target and judge each against the front if given."""
+                  front_power_w: np.ndarray | None = None,
+                  seeded: bool = False) -> list[BaselineResult]:
+    """Run ``optimize_target`` for every target and judge each against the front if given.
+
+    ``seeded``: each GA starts from the optimizer's seeded initial population (a Latin
+    hypercube plus gaits near glide trim, ``flap_optimizer.core.seeding``) instead of a
+    uniform random one; either way the start knows nothing of the front.
+    """
+    from flap_optimizer.core.seeding import seeded_population
+
     results = []
     for k, target in enumerate(targets_mps):
         one = BaselineSettings(evaluations=settings.evaluations,
                                tolerance_mps=settings.tolerance_mps,
                                population=settings.population, seed=settings.seed + k)
-        result = optimize_target(float(target), evaluator, one)
+        start = seeded_population(one.population_size, one.seed) if seeded else None
+        result = optimize_target(float(target), evaluator, one, initial=start)
         if result.found and front_speed_mps is not None and front_power_w is not None:
             dominated = dominated_by_front(result.speed_mps, result.power_w, front_speed_mps,
                                            front_power_w)

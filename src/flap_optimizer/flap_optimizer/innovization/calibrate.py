@@ -7,9 +7,9 @@ the model's gaits at ``points`` arguments spread over its domain with the batch 
 the evaluation protocol (the same start, level at 11 m/s, and window as the optimizer's), and
 stores the measurements in the model. The calibrated model flies, for a desired speed, the
 fitted kinematics at the argument measured to fly it, interpolating only between adjacent valid
-measurements (``flap_sim.core.gait_model``): a feed-forward inverse, no feedback. Arguments stay
-inside the fitted domain (no extrapolation), so the calibrated domain is the range those gaits
-fly.
+measurements (``flap_controller.core.gait_model``): a feed-forward inverse, no feedback.
+Arguments stay inside the fitted domain (no extrapolation), so the calibrated domain is the
+range those gaits fly.
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from flap_controller.core.gait_model import GaitModel
 from flap_optimizer.innovization.baseline import Evaluator
-from flap_sim.core.gait_model import GaitModel
 from flap_sim.core.protocol import STATUS_INVALID, EvaluationProtocol
 
 

@@ -43,11 +43,16 @@ def register_analyze(subparsers: Any) -> None:
     p.add_argument('--power-range', type=float, nargs=2, metavar=('LO', 'HI'), default=None,
                    help='fit only the front points needing LO-HI W (with --speed-range: a box '
                    'around one branch)')
+    p.add_argument('--no-flight-check', action='store_true',
+                   help='do not fly the candidate models to choose between one fit and one '
+                   'fit per branch of the front (keeps the single fit)')
+    p.add_argument('--threads', type=int, default=None, help='evaluation threads')
     p.set_defaults(func=_run_analyze)
 
 
 def _run_analyze(args: argparse.Namespace) -> int:
     from flap_optimizer.innovization.analyze import analyze
+    from flap_optimizer.innovization.baseline import default_evaluator
     from flap_optimizer.innovization.models import FitSettings
 
     overrides = {k: v for k, v in (('max_degree', args.max_degree), ('folds', args.folds))
@@ -55,8 +60,16 @@ def _run_analyze(args: argparse.Namespace) -> int:
     settings = FitSettings(method=args.selection, seed=args.seed, **overrides)
     result = analyze(args.paths, args.out, settings,
                      speed_range=tuple(args.speed_range) if args.speed_range else None,
-                     power_range=tuple(args.power_range) if args.power_range else None)
+                     power_range=tuple(args.power_range) if args.power_range else None,
+                     evaluator=None if args.no_flight_check
+                     else default_evaluator(threads=args.threads))
     s = result.summary
+    for b in s['branches']:
+        print(f"branch {b['branch']}: {b['points']} points, {b['speed_mps'][0]:.2f}-"
+              f"{b['speed_mps'][1]:.2f} m/s, {b['power_w'][0]:.1f}-{b['power_w'][1]:.1f} W, "
+              f"dihedral amplitude {b['median_dihedral_amplitude_deg']:.0f} deg, period "
+              f"{b['median_period_s']:.2f} s")
+    print(f"model: {s['model_choice']['chosen']} ({s['model_choice']['reason']})")
     print(f"{s['n_points']} Pareto points, {s['speed_min_mps']:.2f}-{s['speed_max_mps']:.2f} "
           f"m/s, minimum {s['min_power_w']:.2f} W at {s['min_power_speed_mps']:.2f} m/s "
           f"(paper 24 W at 10.7 m/s); wrote {args.out}")
@@ -73,14 +86,17 @@ def register_baseline(subparsers: Any) -> None:
     p.add_argument('--targets', default=','.join(f'{v:g}' for v in PAPER_TARGET_SPEEDS_MPS),
                    help="comma-separated target speeds in m/s (default: the paper's)")
     p.add_argument('--evaluations', type=int, default=None,
-                   help='evaluations per target (default: what NSGA-II spent per front point, '
-                   'from --front)')
+                   help='evaluations per target (default: the total NSGA-II spent, from '
+                   '--front, shared by the targets)')
     p.add_argument('--out', required=True, type=Path, help='output directory')
     p.add_argument('--front', type=Path, default=None, metavar='FRONT_SUMMARY_DIR',
                    help='an analyze output directory (summary.json, merged_front.csv)')
     p.add_argument('--tolerance-mps', type=float, default=0.25, help='|speed - target| bound')
     p.add_argument('--population', type=int, default=0, help='GA population (0: automatic)')
     p.add_argument('--seed', type=int, default=0, help='seed of the first target')
+    p.add_argument('--seeded', action='store_true',
+                   help="start each GA from the optimizer's seeded population (Latin hypercube "
+                   'plus near-trim gaits) instead of a uniform random one')
     p.add_argument('--threads', type=int, default=None, help='evaluation threads')
     p.add_argument('--duration-s', type=float, default=None, help='flight duration override')
     p.add_argument('--window-s', type=float, default=None, help='averaging window override')
@@ -135,17 +151,18 @@ def _run_baseline(args: argparse.Namespace) -> int:
         summary, front_speed, front_power = load_front_dir(args.front)
     evaluations = args.evaluations
     if evaluations is None:
-        per_point = (summary or {}).get('evaluations', {}).get('per_front_point')
-        if not per_point:
+        total = (summary or {}).get('evaluations', {}).get('nsga2_total')
+        if not total:
             raise ValueError('give --evaluations, or --front with a summary.json that knows '
-                             'the evaluations per front point')
-        evaluations = int(round(per_point))
-        LOG.info('budget: %d evaluations per target (NSGA-II spent that per front point)',
-                 evaluations)
+                             'the evaluations NSGA-II spent')
+        evaluations = max(2, int(total) // len(targets))
+        LOG.info('budget: %d evaluations per target (the %d NSGA-II spent, shared by %d '
+                 'targets)', evaluations, int(total), len(targets))
     settings = BaselineSettings(evaluations=evaluations, tolerance_mps=args.tolerance_mps,
                                 population=args.population, seed=args.seed)
     evaluator = default_evaluator(_protocol(args), threads=args.threads)
-    results = run_baselines(targets, evaluator, settings, front_speed, front_power)
+    results = run_baselines(targets, evaluator, settings, front_speed, front_power,
+                            seeded=args.seeded)
     args.out.mkdir(parents=True, exist_ok=True)
     write_baseline_csv(results, args.out / 'baseline.csv')
     plot_baseline([r.as_row() for r in results], args.out / 'baseline.png',
@@ -168,7 +185,9 @@ def register_extend(subparsers: Any) -> None:
         'target speeds beyond its ends, one step at a time outwards, each starting from the '
         'gaits nearest its target (a continuation). Writes one run directory per side '
         '(max_speed/run100, min_speed/run100) for `flap analyze`, and extension.csv.')
-    p.add_argument('analysis', type=Path, help='an analyze output directory (merged_front.csv)')
+    p.add_argument('analysis', type=Path, nargs='+', metavar='DIR',
+                   help='an analyze output directory (merged_front.csv), or run directories / '
+                   'a flap optimize output directory, whose fronts are merged first')
     p.add_argument('--out', required=True, type=Path, help='output directory')
     p.add_argument('--low', type=float, default=d.low_mps, help='lowest target speed, m/s')
     p.add_argument('--high', type=float, default=d.high_mps, help='highest target speed, m/s')
@@ -179,13 +198,20 @@ def register_extend(subparsers: Any) -> None:
     p.add_argument('--tolerance-mps', type=float, default=d.tolerance_mps,
                    help='|speed - target| bound')
     p.add_argument('--seed', type=int, default=d.seed, help='seed')
+    p.add_argument('--refine', type=int, default=d.refinements,
+                   help='after a target with no level gait, halve the step toward it up to '
+                   'this many times before the side ends')
     p.add_argument('--seeds', type=Path, nargs='*', default=[], metavar='CSV',
                    help='front.csv files of further gaits to start from (any speed, level or '
-                   'not); e.g. docs/slow_flight_seed.csv for the slow end')
+                   'not); e.g. the families.csv of flap families for the slow end')
     p.add_argument('--walk', metavar='EXPERIMENT:T1,T2,...', default=None,
                    help='instead of both ends: search these targets in this order and write '
                    'them as EXPERIMENT (max_speed or min_speed), e.g. min_speed:8.5,9,9.5 to '
                    'walk back up from a seeded slow end across a gap in the front')
+    p.add_argument('--branch-ends', action='store_true',
+                   help='split the front into branches (gait families) and walk both ends of '
+                   'each, the interior ones too; a walk also ends where its gait lies inside '
+                   'the U of what is known')
     p.add_argument('--threads', type=int, default=None, help='evaluation threads')
     p.set_defaults(func=_run_extend)
 
@@ -196,7 +222,8 @@ def _run_extend(args: argparse.Namespace) -> int:
 
     settings = ExtendSettings(low_mps=args.low, high_mps=args.high, step_mps=args.step,
                               evaluations=args.evaluations, population=args.population,
-                              tolerance_mps=args.tolerance_mps, seed=args.seed)
+                              tolerance_mps=args.tolerance_mps, seed=args.seed,
+                              refinements=args.refine)
     walk = None
     if args.walk is not None:
         experiment, _, targets = args.walk.partition(':')
@@ -205,7 +232,28 @@ def _run_extend(args: argparse.Namespace) -> int:
         except ValueError:
             raise ValueError(f'--walk {args.walk!r}: expected EXPERIMENT:T1,T2,... with '
                              'numeric targets') from None
-    sides = extend_front(args.analysis / 'merged_front.csv', args.out,
+    merged = args.analysis[0] / 'merged_front.csv'
+    if len(args.analysis) > 1 or not merged.is_file():
+        from flap_optimizer.innovization.front import merge_fronts
+        from flap_optimizer.innovization.report import write_merged_front_csv
+        from flap_optimizer.innovization.runs import discover
+
+        args.out.mkdir(parents=True, exist_ok=True)
+        merged = args.out / 'start_front.csv'
+        write_merged_front_csv(merge_fronts(discover(args.analysis)), merged)
+    if args.branch_ends:
+        if walk is not None or args.seeds:
+            raise ValueError('--branch-ends walks the ends of the front itself: without --walk '
+                             'and --seeds')
+        from flap_optimizer.innovization.walks import extend_branch_ends
+
+        walks = extend_branch_ends(merged, args.out, default_evaluator(threads=args.threads),
+                                   settings)
+        for name, (_, results) in walks.items():
+            found = [r for r in results if r.found and not r.extra.get('inside_u')]
+            print(f'{name}: {len(found)}/{len(results)} targets reached')
+        return 0
+    sides = extend_front(merged, args.out,
                          default_evaluator(threads=args.threads), settings, seeds=args.seeds,
                          walk=walk)
     for experiment, results in sides.items():
@@ -236,23 +284,25 @@ def register_calibrate(subparsers: Any) -> None:
 
 
 def _run_calibrate(args: argparse.Namespace) -> int:
+    from flap_controller.core.gait_model import GaitModel, PiecewiseGaitModel
+    from flap_controller.core.gait_model_file import load_gait_model, save_gait_model
     from flap_optimizer.innovization.baseline import default_evaluator
     from flap_optimizer.innovization.calibrate import calibrate_model, write_calibration_csv
     from flap_optimizer.innovization.figures import plot_calibration
-    from flap_sim.core.gait_model import (
-        GaitModel,
-        PiecewiseGaitModel,
-        load_gait_model,
-        save_gait_model,
-    )
 
     protocol = _protocol(args)
+    sources: list[tuple[str, GaitModel]] = []
+    for path in args.model:
+        loaded = load_gait_model(path)
+        if isinstance(loaded, PiecewiseGaitModel):  # e.g. analyze's one fit per branch
+            sources += [(f'{path} piece {k}', p) for k, p in enumerate(loaded.pieces)]
+        else:
+            sources.append((str(path), loaded))
     pieces = []
-    for i, path in enumerate(args.model):
-        model = load_gait_model(path)
-        if not isinstance(model, GaitModel):
-            raise ValueError(f'{path}: already piecewise; calibrate its source models instead')
-        out = args.out if len(args.model) == 1 else args.out / f'piece{i}'
+    for i, (path, model) in enumerate(sources):
+        if model.calibration is not None:
+            raise ValueError(f'{path}: already calibrated; calibrate its source model instead')
+        out = args.out if len(sources) == 1 else args.out / f'piece{i}'
         calibrated, rows = calibrate_model(model, default_evaluator(protocol, args.threads),
                                            protocol, points=args.points)
         out.mkdir(parents=True, exist_ok=True)
@@ -266,9 +316,41 @@ def _run_calibrate(args: argparse.Namespace) -> int:
               f'{model.speed_domain_mps[1]:.2f}); wrote {out}/model.yaml')
         pieces.append(calibrated)
     if len(pieces) > 1:
-        combined = PiecewiseGaitModel(tuple(pieces), {'sources': [str(p) for p in args.model]})
+        combined = PiecewiseGaitModel(tuple(pieces), {'sources': [p for p, _ in sources]})
         save_gait_model(combined, args.out / 'model.yaml')
         print(f'piecewise model of {len(pieces)} pieces: ' + ', '.join(
             f'{p.speed_domain_mps[0]:.2f}-{p.speed_domain_mps[1]:.2f}' for p in combined.pieces)
             + f' m/s; wrote {args.out}/model.yaml')
+    return 0
+
+
+def register_families(subparsers: Any) -> None:
+    """Add ``flap families --out DIR [--samples N --seeds K --seed S]``."""
+    from flap_optimizer.core.families import FamilySettings
+
+    d = FamilySettings()
+    p = subparsers.add_parser(
+        'families', help='probe strata of the design box for level gaits: seeds of the searches',
+        description='Latin-hypercube probes of the whole design box, of the glide-trim region '
+        'and of the slow-flight region (flap_optimizer.core.families says why these); the '
+        'level and nearly level gaits found become families.csv, for flap optimize '
+        '--seed-gaits. Also writes probe.csv (every gait probed) and families.json.')
+    p.add_argument('--out', required=True, type=Path, help='output directory')
+    p.add_argument('--samples', type=int, default=d.samples_per_stratum,
+                   help='gaits probed per stratum')
+    p.add_argument('--seeds', type=int, default=d.seeds, help='seed gaits kept in all')
+    p.add_argument('--seed', type=int, default=d.seed, help='seed of the probe')
+    p.add_argument('--threads', type=int, default=None, help='evaluation threads')
+    p.set_defaults(func=_run_families)
+
+
+def _run_families(args: argparse.Namespace) -> int:
+    from flap_optimizer.core.families import FamilySettings, run_families
+    from flap_optimizer.innovization.baseline import default_evaluator
+
+    settings = FamilySettings(samples_per_stratum=args.samples, seeds=args.seeds,
+                              seed=args.seed)
+    meta = run_families(default_evaluator(threads=args.threads), settings, args.out)
+    print(f"families: {meta['seeds']} seed gaits from {meta['evaluations']} evaluations "
+          f"({meta['wall_s']:.0f} s) -> {args.out / 'families.csv'}")
     return 0

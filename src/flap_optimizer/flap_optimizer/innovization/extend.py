@@ -29,9 +29,10 @@ import json
 import logging
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -64,6 +65,9 @@ class ExtendSettings:
     tolerance_mps: float = 0.25
     spread: float = 0.03
     seed: int = 0
+    #: after a target with no level gait, halve the step toward it this many times in a row
+    #: before the side ends (0: the first such target ends it)
+    refinements: int = 0
 
     def __post_init__(self) -> None:
         """Validate every field (the message names the field and its allowed range)."""
@@ -80,6 +84,8 @@ class ExtendSettings:
         if not 4 <= self.population <= 10_000:
             raise ValueError(f'population={self.population} outside the allowed range '
                              '[4, 10000]')
+        if not 0 <= self.refinements <= 20:
+            raise ValueError(f'refinements={self.refinements} outside the allowed range [0, 20]')
         if not self.population <= self.evaluations <= 10_000_000:
             raise ValueError(f'evaluations={self.evaluations} outside the allowed range '
                              f'[population={self.population}, 1e7]')
@@ -126,22 +132,43 @@ def _start_population(target: float, genes: np.ndarray, speed: np.ndarray,
 
 
 def extend_side(targets: Sequence[float], front_genes: np.ndarray, front_speed: np.ndarray,
-                evaluator: Evaluator, settings: ExtendSettings, seed: int) -> list[BaselineResult]:
-    """Run the continuation over ``targets`` (in order); stop at the first infeasible one."""
+                evaluator: Evaluator, settings: ExtendSettings, seed: int,
+                stop: Callable[[BaselineResult], bool] | None = None) -> list[BaselineResult]:
+    """Run the continuation over ``targets`` (in order) and return every search, in order.
+
+    A target with no level gait ends the side, unless ``settings.refinements`` allows a
+    shorter step: then the midpoint between the last target reached (at first, the nearest
+    known gait's speed) and the failed one is tried first, and the failed one again after it.
+    A success resets the count of halvings. ``stop(result)`` True after a success also ends
+    the side (that result kept).
+    """
     rng = np.random.default_rng(seed)
     genes, speed = np.asarray(front_genes, dtype=np.float64), np.asarray(front_speed, float)
     previous: np.ndarray | None = None
     results: list[BaselineResult] = []
-    for k, target in enumerate(targets):
+    pending = [float(t) for t in targets]
+    anchor: float | None = None
+    halvings = 0
+    while pending:
+        target = pending.pop(0)
         start = time.perf_counter()
         x0 = _start_population(target, genes, speed, previous, settings, rng)
         one = BaselineSettings(evaluations=settings.evaluations,
                                tolerance_mps=settings.tolerance_mps,
-                               population=settings.population, seed=seed + k)
+                               population=settings.population, seed=seed + len(results))
         result = optimize_target(target, evaluator, one, initial=x0)
         results.append(result)
         elapsed = time.perf_counter() - start
         if not result.found:
+            base = anchor if anchor is not None else float(speed[np.argmin(np.abs(speed -
+                                                                                  target))])
+            middle = round(0.5 * (base + target), 9)
+            if halvings < settings.refinements and abs(middle - base) >= settings.tolerance_mps:
+                halvings += 1
+                pending[:0] = [middle, target]
+                print(f'extend: {target:6.2f} m/s  none feasible ({result.evaluations} '
+                      f'evaluations, {elapsed:.0f} s); trying {middle:.2f} m/s first', flush=True)
+                continue
             LOG.warning('extension: no feasible gait at %.2f m/s in %d evaluations; this side '
                         'ends here', target, result.evaluations)
             print(f'extend: {target:6.2f} m/s  none feasible ({result.evaluations} evaluations, '
@@ -150,9 +177,14 @@ def extend_side(targets: Sequence[float], front_genes: np.ndarray, front_speed: 
         print(f'extend: {target:6.2f} m/s  {result.power_w:8.2f} W at {result.speed_mps:6.2f} '
               f'm/s ({result.evaluations} evaluations, {result.feasible_evaluations} feasible, '
               f'{result.evaluations / elapsed:.0f}/s)', flush=True)
+        if stop is not None and stop(result):
+            print(f'extend: {target:6.2f} m/s  lies inside the U of the known front; stopping '
+                  'this walk', flush=True)
+            break
         genes = np.vstack([genes, result.genes[None, :]])
         speed = np.append(speed, result.speed_mps)
         previous = result.population
+        anchor, halvings = target, 0
     return results
 
 
@@ -227,7 +259,34 @@ def extend_front(front_csv: Path, out_dir: Path, evaluator: Evaluator,
                    seed, settings)
     out_dir.mkdir(parents=True, exist_ok=True)
     write_table(sides, out_dir / 'extension.csv')
+    write_stops(sides, (float(speed.min()), float(speed.max())), settings,
+                out_dir / 'extension.json')
     return sides
+
+
+def write_stops(sides: dict[str, list[BaselineResult]], front_mps: tuple[float, float],
+                settings: ExtendSettings, path: Path) -> dict[str, Any]:
+    """``extension.json``: per side, how far the walk got, where it stopped and at what cost."""
+    info: dict[str, Any] = {'start_front_mps': list(front_mps), 'step_mps': settings.step_mps,
+                            'evaluations_per_target': settings.evaluations, 'sides': {}}
+    for experiment, results in sides.items():
+        found = [r for r in results if r.found]
+        last = results[-1] if results and not results[-1].found else None
+        up = experiment == 'max_speed' or experiment.endswith(' up')
+        reached = (max if up else min)(
+            (r.speed_mps for r in found if not r.extra.get('inside_u')), default=None)
+        if last is not None:
+            why = f'no level gait at {last.target_mps:g} m/s'
+        else:
+            why = 'the last target was reached (the walk hit its bound)'
+        info['sides'][experiment] = {
+            'targets': len(results), 'reached': len(found),
+            'furthest_speed_mps': reached,
+            'stopped_at_target_mps': last.target_mps if last is not None else None,
+            'stop_reason': why,
+            'evaluations': int(sum(r.evaluations for r in results))}
+    path.write_text(json.dumps(info, indent=2) + '\n', encoding='utf-8')
+    return info
 
 
 def _read_gaits(path: Path, what: str) -> tuple[np.ndarray, np.ndarray]:
@@ -239,3 +298,4 @@ def _read_gaits(path: Path, what: str) -> tuple[np.ndarray, np.ndarray]:
     if not speed.size:
         raise ValueError(f'{path}: no {what} points')
     return genes, speed
+

@@ -15,6 +15,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from flap_controller.core.gait_model import GaitModel
 from flap_optimizer.innovization.front import MergedFront
 from flap_optimizer.innovization.models import ParameterFits
 from flap_optimizer.innovization.paper import (
@@ -24,7 +25,6 @@ from flap_optimizer.innovization.paper import (
     symbol,
     to_display,
 )
-from flap_sim.core.gait_model import GaitModel
 from flap_sim.core.kinematics import GENE_NAMES
 from flap_sim.core.protocol import STATUS_INVALID
 

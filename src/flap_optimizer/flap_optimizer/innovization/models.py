@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flap_controller.core.gait_model import GaitModel, ParameterModel, default_unit
 from flap_optimizer.innovization.front import MergedFront
 from flap_optimizer.innovization.paper import PAPER_DEGREES
 from flap_optimizer.innovization.polyfit import (
@@ -21,7 +22,6 @@ from flap_optimizer.innovization.polyfit import (
     fit_polynomial,
     select_degree,
 )
-from flap_sim.core.gait_model import GaitModel, ParameterModel, default_unit
 from flap_sim.core.kinematics import GENE_NAMES
 
 LOG = logging.getLogger(__name__)

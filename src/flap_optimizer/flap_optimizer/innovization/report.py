@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from flap_controller.core.gait_model import default_unit
 from flap_optimizer.innovization.front import MergedFront
 from flap_optimizer.innovization.models import FitSettings, ParameterFits
 from flap_optimizer.innovization.paper import (
@@ -27,7 +28,6 @@ from flap_optimizer.innovization.paper import (
     display_unit,
     symbol,
 )
-from flap_sim.core.gait_model import default_unit
 from flap_sim.core.kinematics import GENE_IS_ANGLE, GENE_NAMES
 
 
@@ -41,6 +41,8 @@ def evaluation_counts(front: MergedFront) -> dict[str, Any]:
         'total': total,
         'runs_with_unknown_count': sum(1 for n in per_run.values() if n is None),
         'per_front_point': total / front.n_points if front.n_points and known else None,
+        # NSGA-II's own runs (front extensions are numbered from EXTENSION_RUN = 100)
+        'nsga2_total': int(sum(r.evaluations or 0 for r in front.runs if r.run < 100)),
         'grid_levels_per_parameter': GRID_LEVELS_PER_PARAMETER,
         'grid_evaluations': GRID_EVALUATIONS,
         'fraction_of_grid': total / GRID_EVALUATIONS,

@@ -2,7 +2,7 @@
 
 A *run directory* holds ``run.json`` (``experiment``, ``run``, ``seed``...), ``front.csv`` (the
 8 genes then ``speed_mps``, ``power_w``: the final non-dominated feasible individuals),
-``archive.csv`` (every evaluation) and ``run.mcap/``, a rosbag2 MCAP bag of
+``archive.csv`` (every evaluation) and ``bag/``, a rosbag2 MCAP bag of
 ``/optimizer/generation`` messages. ``discover`` turns command-line paths (run directories,
 parents of run directories, bag directories) into ``RunFront`` objects.
 """
@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from flap_optimizer.core.archive import BAG_NAME
 from flap_sim.core.kinematics import GENE_NAMES
 
 LOG = logging.getLogger(__name__)
@@ -129,13 +130,13 @@ def load_run_dir(path: str | Path) -> RunFront:
     if front_csv.is_file():
         genes, speed, power = read_front_csv(front_csv)
         source = str(front_csv)
-    elif (path / 'run.mcap').exists():
-        bag = load_bag(path / 'run.mcap')
+    elif (path / BAG_NAME).exists():
+        bag = load_bag(path / BAG_NAME)
         genes, speed, power = bag.genes, bag.speed_mps, bag.power_w
         evaluations = evaluations if evaluations is not None else bag.evaluations
         source = bag.source
     else:
-        raise ValueError(f'{path}: has run.json but neither front.csv nor run.mcap')
+        raise ValueError(f'{path}: has run.json but neither front.csv nor {BAG_NAME}/')
     return RunFront(experiment=experiment, run=int(meta.get('run', 0)), genes=genes,
                     speed_mps=speed, power_w=power, evaluations=evaluations, source=source,
                     seed=int(meta['seed']) if isinstance(meta.get('seed'), int) else None)

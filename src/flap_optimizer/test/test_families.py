@@ -1,0 +1,113 @@
+"""The gait-family probe (core.families) and seed gaits in the initial population."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from flap_optimizer.core.families import (
+    STRATA,
+    FamilySettings,
+    Stratum,
+    latin_hypercube,
+    load_seed_gaits,
+    probe_families,
+    run_families,
+)
+from flap_optimizer.core.seeding import SEED_GAIT_SHARE, seeded_population
+from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER
+from flap_sim.core.protocol import EvaluationResult
+
+
+def _result(status, violation=0.0, speed=10.0):
+    return EvaluationResult(speed_mps=speed, power_w=100.0, net_power_w=90.0,
+                            altitude_change_m=0.0, altitude_band_m=0.5 + violation,
+                            window_s=20.0, violation=violation, status=status)
+
+
+class SlowFamily:
+    """Level only with a dihedral amplitude above 0.7 rad and a period below 0.23 s (a corner
+    only the slow-flight stratum samples densely); elsewhere violation grows with distance
+    from that corner, and a gait with a negative inner twist offset crashes."""
+
+    def __init__(self):
+        self.calls = 0
+
+    def __call__(self, genes):
+        out = []
+        for g in np.atleast_2d(genes):
+            self.calls += 1
+            if g[2] < -0.2:
+                out.append(_result('invalid', 100.0, 4.0))
+                continue
+            miss = max(0.0, 0.7 - g[0]) + max(0.0, g[1] - 0.23)
+            out.append(_result('ok', 0.0, 8.0) if miss == 0.0
+                       else _result('not_level', 10.0 * miss, 10.0 + miss))
+        return out
+
+
+def test_strata_lie_in_the_design_box_and_the_latin_hypercube_covers_each_row():
+    assert [s.name for s in STRATA] == ['box', 'glide_trim', 'slow_flight']
+    rng = np.random.default_rng(0)
+    for s in STRATA:
+        x = latin_hypercube(s, 50, rng)
+        lo, hi = np.array(s.lower), np.array(s.upper)
+        assert np.all(x >= lo - 1e-12) and np.all(x <= hi + 1e-12)
+        # one sample in each of the 50 rows of every gene (where the gene has a range)
+        for j in np.flatnonzero(hi > lo):
+            rows = np.floor((x[:, j] - lo[j]) / (hi[j] - lo[j]) * 50).clip(0, 49)
+            assert sorted(rows.astype(int)) == list(range(50))
+    with pytest.raises(ValueError, match='outside the design box'):
+        Stratum('bad', tuple(DESIGN_LOWER - 1.0), tuple(DESIGN_UPPER))
+
+
+def test_level_gaits_come_first_then_the_strata_share_the_rest():
+    evaluator = SlowFamily()
+    outcomes = probe_families(evaluator, FamilySettings(samples_per_stratum=300, seeds=12,
+                                                        seed=5))
+    assert evaluator.calls == 900
+    by = {o.stratum: o for o in outcomes}
+    level = {k: sum(r.status == 'ok' for r in o.results) for k, o in by.items()}
+    assert level['slow_flight'] > level['box'] >= 0
+    chosen = [o.results[i] for o in outcomes for i in o.chosen]
+    assert len(chosen) == 12
+    assert all(r.status != 'invalid' for r in chosen)
+    n_level = sum(level.values())
+    assert sum(r.status == 'ok' for r in chosen) == min(n_level, 12)
+    # the same seed gives the same probe; another seed another one
+    again = probe_families(SlowFamily(), FamilySettings(samples_per_stratum=300, seeds=12,
+                                                        seed=5))
+    other = probe_families(SlowFamily(), FamilySettings(samples_per_stratum=300, seeds=12,
+                                                        seed=6))
+    assert np.array_equal(again[2].genes, by['slow_flight'].genes)
+    assert not np.array_equal(other[2].genes, by['slow_flight'].genes)
+
+
+def test_run_families_records_everything_and_its_seeds_open_a_population(tmp_path):
+    meta = run_families(SlowFamily(), FamilySettings(samples_per_stratum=200, seeds=10,
+                                                     seed=1), tmp_path)
+    assert meta['evaluations'] == 600 and meta['seeds'] == 10
+    assert json.loads((tmp_path / 'families.json').read_text())['seeds'] == 10
+    probe = list(csv.DictReader((tmp_path / 'probe.csv').open()))
+    assert len(probe) == 600 and sum(r['seed'] == 'True' for r in probe) == 10
+    assert 'nan' not in (tmp_path / 'probe.csv').read_text().lower()
+    seeds = load_seed_gaits(tmp_path / 'families.csv')
+    assert seeds.shape == (10, 8)
+    pop = seeded_population(40, 3, seed_gaits=seeds)
+    k = int(SEED_GAIT_SHARE * 40)
+    assert pop.shape == (40, 8)
+    assert np.array_equal(pop[:k], seeds[:k])
+    plain = seeded_population(40, 3)
+    assert not np.array_equal(pop[:k], plain[:k])
+
+
+def test_unusable_seed_files_are_refused_naming_the_file(tmp_path):
+    bad = tmp_path / 'seeds.csv'
+    bad.write_text('a,b\n1,2\n')
+    with pytest.raises(ValueError, match='algorithm.seed_gaits: cannot read .*seeds.csv'):
+        load_seed_gaits(bad)
+    with pytest.raises(ValueError, match='cannot read'):
+        load_seed_gaits(tmp_path / 'missing.csv')
+    with pytest.raises(ValueError, match='samples_per_stratum=0'):
+        FamilySettings(samples_per_stratum=0)
