@@ -52,9 +52,9 @@ fi
 
 s=$(stamp src/*/setup.py src/*/setup.cfg)
 if [ "$(cat "$VENV/.flap-packages" 2>/dev/null)" != "$s" ]; then
-  say 'installing flap_sim, flap_optimizer, flap_controller (editable)'
+  say 'installing flap_sim, flap_optimizer, flap_controller, flap_pipeline (editable)'
   "$VENV/bin/python" -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation \
-    -e src/flap_sim -e src/flap_optimizer -e src/flap_controller >build/pip-editable.log 2>&1 \
+    -e src/flap_sim -e src/flap_optimizer -e src/flap_controller -e src/flap_pipeline >build/pip-editable.log 2>&1 \
     || { tail -n 20 build/pip-editable.log; say "editable install failed"; exit 1; }
   echo "$s" > "$VENV/.flap-packages"
 fi

@@ -73,7 +73,8 @@ def test_colcon_builds_the_workspace(tmp_path):
     assert (install / 'flap_optimizer' / 'lib' / 'flap_optimizer' / 'optimizer').exists()
     assert (install / 'flap_controller' / 'lib' / 'flap_controller' / 'controller').exists()
     assert (install / 'flap_controller' / 'lib' / 'flap_controller' / 'recorder').exists()
-    for pkg in ('flap_msgs', 'flap_sim', 'flap_optimizer', 'flap_controller'):
+    assert (install / 'flap_pipeline' / 'lib' / 'flap_pipeline' / 'flap').exists()
+    for pkg in ('flap_msgs', 'flap_sim', 'flap_optimizer', 'flap_controller', 'flap_pipeline'):
         index = install / pkg / 'share' / 'ament_index' / 'resource_index' / 'packages' / pkg
         assert index.exists(), index
         assert (install / pkg / 'share' / pkg / 'package.xml').exists()

@@ -30,7 +30,6 @@ setup(
         'flap.commands': [
             'fly = flap_controller.commands:register_fly',
             'bag-analyze = flap_controller.commands:register_bag_analyze',
-            'report = flap_controller.report:register_report',
         ],
     },
 )

@@ -24,7 +24,6 @@ setup(
     entry_points={
         'console_scripts': [
             'sim = flap_sim.sim_node:main',
-            'flap = flap_sim.cli:main',
         ],
         'flap.commands': [
             'evaluate = flap_sim.commands:register_evaluate',

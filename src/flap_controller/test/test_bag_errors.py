@@ -62,7 +62,7 @@ def test_a_corrupt_message_is_one_line_naming_bag_topic_and_index(tmp_path):
 
 def test_bag_analyze_on_a_corrupt_message_exits_2_with_one_line(tmp_path):
     bag = _write_bag(tmp_path / 'bad', corrupt_at=1)
-    done = subprocess.run([sys.executable, '-m', 'flap_sim.cli', 'bag-analyze', str(bag),
+    done = subprocess.run([sys.executable, '-m', 'flap_pipeline.cli', 'bag-analyze', str(bag),
                            '--out', str(tmp_path / 'out'), '--window', '0.5'],
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 2, done.stderr

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from flap_controller.core.bagio import read_messages
-from flap_sim.cli import main as flap_main
+from flap_pipeline.cli import main as flap_main
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

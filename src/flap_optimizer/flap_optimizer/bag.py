@@ -1,52 +1,28 @@
 """The run's bag: one flap_msgs/msg/Generation per generation on /optimizer/generation (MCAP).
 
 Written with rosbags (no rclpy needed) from the run's generation journal, so a run killed and
-resumed still gets one complete, valid bag. The Generation definition is registered from the
-.msg text installed with flap_msgs, and rosbags embeds it in the MCAP file: readers such as
-``rosbags.highlevel.AnyReader`` need no registration.
+resumed still gets one complete, valid bag. The bag follows rosbag2's layout: a directory
+``NAME/`` holding ``NAME_0.mcap`` and ``metadata.yaml`` (the run's is ``bag/``,
+``flap_optimizer.core.archive.BAG_NAME``, as a flight recorder's is). The typestore is
+``flap_sim.bagtypes.make_typestore``, and rosbags embeds the definitions in the MCAP file:
+readers such as ``rosbags.highlevel.AnyReader`` need no registration.
 """
 
 from __future__ import annotations
 
 import shutil
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from flap_optimizer.core.archive import read_journal
+from flap_sim.bagtypes import make_typestore
 
 TOPIC = '/optimizer/generation'
 MSGTYPE = 'flap_msgs/msg/Generation'
-
-
-def generation_msg_path() -> Path:
-    """The installed Generation.msg (ament index, else the venv share dir, else the source)."""
-    candidates = []
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        candidates.append(Path(get_package_share_directory('flap_msgs')) / 'msg' /
-                          'Generation.msg')
-    except Exception:  # noqa: BLE001 - ament index absent or package not installed
-        pass
-    candidates.append(Path(sys.prefix) / 'share' / 'flap_msgs' / 'msg' / 'Generation.msg')
-    candidates.append(Path(__file__).resolve().parents[2] / 'flap_msgs' / 'msg' /
-                      'Generation.msg')
-    for path in candidates:
-        if path.is_file():
-            return path
-    raise FileNotFoundError('flap_msgs/msg/Generation.msg not found (run scripts/setup.sh)')
-
-
-def typestore() -> Any:
-    """A Jazzy typestore with flap_msgs/msg/Generation registered."""
-    ts = get_typestore(Stores.ROS2_JAZZY)
-    ts.register(get_types_from_msg(generation_msg_path().read_text(), MSGTYPE))
-    return ts
 
 
 def generation_message(ts: Any, record: dict[str, Any]) -> Any:
@@ -62,20 +38,41 @@ def generation_message(ts: Any, record: dict[str, Any]) -> Any:
 
 
 def write_generation_bag(journal: Path, bag: Path) -> int:
-    """(Re)write ``bag`` from ``journal``; return the number of messages written.
+    """(Re)write the bag directory ``bag`` from ``journal``; return the number of messages.
 
-    The whole journal is read and checked first: a corrupt one raises ``ValueError`` and
-    leaves an existing bag as it was."""
+    The bag holds ``<bag.name>_0.mcap`` and ``metadata.yaml``. The whole journal is read and
+    checked first: a corrupt one raises ``ValueError`` and leaves an existing bag as it was.
+    The new bag is written beside ``bag`` and moved into place only once complete."""
     records = read_journal(journal)
-    if bag.exists():
-        shutil.rmtree(bag)
-    ts = typestore()
+    bag = Path(bag)
+    tmp = bag.with_name(f'.{bag.name}.writing')
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    ts = make_typestore()
     count = 0
-    with Writer(bag, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
+    with Writer(tmp, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
         conn = writer.add_connection(TOPIC, MSGTYPE, typestore=ts)
         for record in records:
             msg = generation_message(ts, record)
             stamp_ns = int(record.get('stamp_ns', 1_000_000_000 * int(record['generation'])))
             writer.write(conn, stamp_ns, ts.serialize_cdr(msg, MSGTYPE))
             count += 1
+    _rename_storage_file(tmp, f'{tmp.name}.mcap', f'{bag.name}_0.mcap')
+    if bag.exists():
+        shutil.rmtree(bag)
+    tmp.rename(bag)
     return count
+
+
+def _rename_storage_file(bag: Path, old: str, new: str) -> None:
+    """Rename the single storage file of ``bag`` from ``old`` to ``new``, in metadata.yaml too."""
+    meta_path = bag / 'metadata.yaml'
+    meta = yaml.safe_load(meta_path.read_text(encoding='utf-8'))
+    info = meta['rosbag2_bagfile_information']
+    info['relative_file_paths'] = [new if p == old else p for p in info['relative_file_paths']]
+    for entry in info.get('files') or []:
+        if entry['path'] == old:
+            entry['path'] = new
+    (bag / old).rename(bag / new)
+    meta_path.write_text(yaml.safe_dump(meta, default_flow_style=False, sort_keys=False),
+                         encoding='utf-8')

@@ -20,7 +20,7 @@ import pytest
 from flap_optimizer.bag import write_generation_bag
 from flap_optimizer.core import archive
 from flap_optimizer.core import checkpoint as ck
-from flap_optimizer.core.archive import JOURNAL_NAME, GenerationJournal, read_journal
+from flap_optimizer.core.archive import BAG_NAME, JOURNAL_NAME, GenerationJournal, read_journal
 from flap_optimizer.core.backend import LocalBackend
 from flap_optimizer.core.checkpoint import CHECKPOINT_NAME, MAGIC, load_checkpoint
 from flap_optimizer.core.config import config_from_mapping
@@ -54,7 +54,7 @@ def _harms(marker: Path) -> list[tuple[str, _Harm]]:
 
 
 def _flap(*args: str) -> list[str]:
-    return [sys.executable, '-m', 'flap_sim.cli', *args]
+    return [sys.executable, '-m', 'flap_pipeline.cli', *args]
 
 
 @pytest.fixture(scope='module')
@@ -262,7 +262,7 @@ def test_journal_records_round_trip_bit_for_bit(tmp_path):
 
 def test_bag_writer_refuses_a_corrupt_journal_and_keeps_the_bag(out, tmp_path):
     journal = _run(out) / JOURNAL_NAME
-    bag = tmp_path / 'run.mcap'
+    bag = tmp_path / BAG_NAME
     assert write_generation_bag(journal, bag) == 2
     before = {p.name: p.read_bytes() for p in bag.iterdir()}
     journal.write_bytes(journal.read_bytes()[:-3])

@@ -22,7 +22,7 @@ RESULTS = ('archive.csv', 'front.csv', 'hypervolume.csv')
 
 
 def _flap(*args: str) -> list[str]:
-    return [sys.executable, '-m', 'flap_sim.cli', *args]
+    return [sys.executable, '-m', 'flap_pipeline.cli', *args]
 
 
 def _generations_done(run: Path) -> int:

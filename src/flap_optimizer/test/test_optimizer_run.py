@@ -7,7 +7,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from flap_optimizer.bag import write_generation_bag
-from flap_optimizer.core.archive import ARCHIVE_COLUMNS, read_csv_columns
+from flap_optimizer.core.archive import ARCHIVE_COLUMNS, BAG_NAME, read_csv_columns
 from flap_optimizer.core.backend import LocalBackend
 from flap_optimizer.core.config import config_from_mapping
 from flap_optimizer.core.experiment import run_all
@@ -34,7 +34,7 @@ def test_layout_and_archive(tiny_run):
     for exp in ('max_speed', 'min_speed'):
         d = out / exp / 'run0'
         for name in ('run.json', 'archive.csv', 'front.csv', 'hypervolume.csv',
-                     'hypervolume.png', 'run.mcap'):
+                     'hypervolume.png', BAG_NAME):
             assert (d / name).exists(), name
         archive = read_csv_columns(d / 'archive.csv')
         assert tuple(archive) == ARCHIVE_COLUMNS
@@ -72,7 +72,9 @@ def test_front_is_feasible_non_dominated_and_in_box(tiny_run):
 
 def test_bag_has_one_generation_message_per_generation(tiny_run):
     out, _, _ = tiny_run
-    with AnyReader([out / 'max_speed' / 'run0' / 'run.mcap']) as reader:
+    bag = out / 'max_speed' / 'run0' / BAG_NAME
+    assert {p.name for p in bag.iterdir()} == {f'{bag.name}_0.mcap', 'metadata.yaml'}
+    with AnyReader([bag]) as reader:
         msgs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages()]
         assert {c.topic for c in reader.connections} == {'/optimizer/generation'}
     assert [m.generation for m in msgs] == [1, 2, 3, 4]

@@ -20,8 +20,8 @@ sim:
     stop_time_s: 0.2            # past the last point: decelerate to rest over this time
     splice_blend_s: 0.1         # a command not continuing the motion joins it over this [0, 1] s
     pause_at_s: -1.0            # the flight pauses itself on reaching this sim time (-1: never)
-    max_joint_rate_rad_s: 200.0     # commanded and interpolated |qd| bound
-    max_joint_accel_rad_s2: 100000.0  # commanded and interpolated |qdd| bound
+    max_joint_rate_radps: 200.0     # commanded and interpolated |qd| bound
+    max_joint_accel_radps2: 100000.0  # commanded and interpolated |qdd| bound
     dihedral_limit_rad: 0.7853981633974483  # +-45 deg (design box envelope)
     twist_limit_rad: 1.1780972450961724     # +-67.5 deg (offset 22.5 + amplitude 45)
     evaluation_chunk: 128       # evaluate action: individuals per evaluate_batch call (feedback,

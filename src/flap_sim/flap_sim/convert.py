@@ -30,6 +30,14 @@ from flap_msgs.msg import EvaluationProtocol as ProtocolMsg
 from flap_msgs.msg import EvaluationResult as ResultMsg
 from flap_msgs.msg import FlightState
 from flap_msgs.msg import WingKinematics as KinematicsMsg
+from flap_sim.core.checks import check_float
+from flap_sim.core.joint_command import (
+    SIX_JOINT_NAMES,
+    SIX_TO_SYMMETRIC,
+    JointCommand,
+    TrajectoryLimits,
+    parse_command,
+)
 from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER, GENE_NAMES
 from flap_sim.core.protocol import (
     STATUS_INVALID,
@@ -39,13 +47,6 @@ from flap_sim.core.protocol import (
     EvaluationResult,
 )
 from flap_sim.core.simulator import Snapshot
-from flap_sim.core.trajectory import (
-    SIX_JOINT_NAMES,
-    SIX_TO_SYMMETRIC,
-    JointCommand,
-    TrajectoryLimits,
-    parse_command,
-)
 
 #: WingKinematics message fields, in gene order (SI in both).
 KINEMATICS_FIELDS: tuple[str, ...] = (
@@ -91,9 +92,10 @@ def checked_genes(msg: KinematicsMsg, where: str = 'wing_kinematics') -> np.ndar
     genes = kinematics_to_genes(msg)
     for j, field in enumerate(KINEMATICS_FIELDS):
         v, lo, hi = float(genes[j]), float(DESIGN_LOWER[j]), float(DESIGN_UPPER[j])
-        if not (math.isfinite(v) and lo - 1e-12 <= v <= hi + 1e-12):
-            raise ValueError(f'{where}.{field}={v!r} outside the allowed range '
-                             f'[{lo:.6g}, {hi:.6g}] (design box)')
+        # a gene within 1e-12 of the box (rounding of a converted value) counts as on its edge
+        if lo - 1e-12 <= v <= hi + 1e-12:
+            v = min(max(v, lo), hi)
+        check_float(f'{where}.{field}', v, lo, hi)
     return genes
 
 

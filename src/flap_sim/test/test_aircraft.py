@@ -1,10 +1,11 @@
 """Aircraft parameters: validation and the YAML loader."""
 
+import math
 from pathlib import Path
 
 import pytest
 
-from flap_sim.core.aircraft import Aircraft, load_aircraft, wing_geometry
+from flap_sim.core.aircraft import Aircraft, aircraft_from_mapping, load_aircraft, wing_geometry
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'aircraft.yaml'
 
@@ -22,8 +23,23 @@ def test_unknown_key_rejected(tmp_path):
 
 
 def test_out_of_range_names_field():
-    with pytest.raises(ValueError, match='mass_kg'):
+    with pytest.raises(ValueError, match=r'mass_kg=-1.0 outside the allowed range \[0.01, 100\]'):
         Aircraft(mass_kg=-1.0)
+    with pytest.raises(ValueError, match='aircraft: unknown key.s. wingspan; allowed: '):
+        aircraft_from_mapping({'wingspan': 2.0})
+
+
+@pytest.mark.parametrize('name, bad', [('span_m', math.nan), ('tail_arm_m', math.inf),
+                                       ('profile_drag', True), ('lift_slope_per_rad', math.nan),
+                                       ('strips_per_panel', True), ('strips_per_panel', 2.5)])
+def test_nan_inf_bools_and_fractions_are_refused(name, bad):
+    with pytest.raises(ValueError, match=f'{name}=.* must be'):
+        Aircraft(**{name: bad})
+
+
+def test_whole_float_strip_count_is_stored_as_int():
+    ac = Aircraft(strips_per_panel=5.0)
+    assert type(ac.strips_per_panel) is int and ac == Aircraft()
 
 
 def test_cg_is_origin_and_masses():

@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from flap_sim.core.checks import check_bool, check_choice, check_float, check_int, check_keys
@@ -42,3 +43,16 @@ def test_bool_choice_keys():
     check_keys('sim', {'a': 1}, ('a', 'b'))
     with pytest.raises(ValueError, match='sim: unknown key.s. c; allowed: a, b'):
         check_keys('sim', {'a': 1, 'c': 2}, ('a', 'b'))
+
+
+def test_numpy_scalars_are_numbers_and_numpy_bools_are_not():
+    assert check_int('n', np.int64(4), 1, 5) == 4 and type(check_int('n', np.int64(4))) is int
+    assert check_float('x', np.float32(0.5), 0.0, 1.0) == 0.5
+    for bad in (np.bool_(True), np.float64(np.nan)):
+        with pytest.raises(ValueError, match='x=.* must be a finite number'):
+            check_float('x', bad, 0.0, 1.0)
+
+
+def test_integer_bounds_print_as_integers():
+    with pytest.raises(ValueError, match=r'n=0 outside the allowed range \[1, 1000000\]'):
+        check_int('n', 0, 1, 1_000_000)

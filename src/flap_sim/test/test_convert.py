@@ -11,10 +11,10 @@ from builtin_interfaces.msg import Duration  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 from flap_sim import convert  # noqa: E402
+from flap_sim.core.joint_command import TrajectoryError, TrajectoryLimits  # noqa: E402
 from flap_sim.core.protocol import EvaluationProtocol, EvaluationResult  # noqa: E402
 from flap_sim.core.sim_config import SimConfig  # noqa: E402
 from flap_sim.core.simulator import Snapshot  # noqa: E402
-from flap_sim.core.trajectory import TrajectoryError, TrajectoryLimits  # noqa: E402
 
 SNAP = Snapshot(1.25, 3.0, -0.5, 10.0, -1.0, 0.2, 0.1, 10.05, 0.03, (0.1, 0.2, 0.3),
                 (1.0, 2.0, 3.0), 15.0, 5.0, 20.0, 'ok', '')
@@ -35,6 +35,35 @@ def test_protocol_round_trip_and_validation():
     with pytest.raises(ValueError, match='window_s'):
         convert.protocol_from_msg(msg)
     assert convert.protocol_from_msg(type(msg)()) == EvaluationProtocol()
+
+
+@pytest.mark.parametrize('name, bad', [('duration_s', math.nan), ('window_s', math.inf),
+                                       ('dt_s', True), ('max_airspeed_mps', math.nan),
+                                       ('altitude_band_m', '1.0')])
+def test_protocol_refuses_non_numbers_naming_the_field(name, bad):
+    with pytest.raises(ValueError, match=f'{name}=.* must be a finite number'):
+        EvaluationProtocol(**{name: bad})
+    with pytest.raises(ValueError, match=r'window_s=30.0 outside the allowed range \[0.01, 20\]'):
+        EvaluationProtocol(duration_s=20.0, window_s=30.0)
+
+
+def test_checked_genes_names_the_field_and_the_design_box():
+    genes = np.array([0.5, 0.4, 0.0, 0.3, 0.2, 0.0, 0.4, 0.5])
+    np.testing.assert_array_equal(convert.checked_genes(convert.genes_to_kinematics(genes)),
+                                  genes)
+    edge = genes.copy()
+    edge[0] = -1e-13  # rounding below the box's lower edge 0 is tolerated, and kept
+    got = convert.checked_genes(convert.genes_to_kinematics(edge), 'goal')
+    assert got[0] == -1e-13
+    bad = genes.copy()
+    bad[1] = 2.0
+    with pytest.raises(ValueError,
+                       match=r'^goal.period=2.0 outside the allowed range \[0.2, 1\]$'):
+        convert.checked_genes(convert.genes_to_kinematics(bad), 'goal')
+    bad[1] = math.nan
+    with pytest.raises(ValueError,
+                       match=r'^goal.period=nan must be a finite number in \[0.2, 1\]'):
+        convert.checked_genes(convert.genes_to_kinematics(bad), 'goal')
 
 
 def test_result_round_trip_and_non_finite():

@@ -5,6 +5,13 @@ import math
 import numpy as np
 import pytest
 
+from flap_sim.core.joint_command import (
+    SIX_JOINT_NAMES,
+    SYMMETRIC_JOINT_NAMES,
+    TrajectoryError,
+    TrajectoryLimits,
+    parse_command,
+)
 from flap_sim.core.kinematics import joint_angles
 from flap_sim.core.sim_config import (
     DESCRIPTIONS,
@@ -13,16 +20,7 @@ from flap_sim.core.sim_config import (
     load_sim_config,
     sim_config_from_mapping,
 )
-from flap_sim.core.trajectory import (
-    SIX_JOINT_NAMES,
-    SYMMETRIC_JOINT_NAMES,
-    TrajectoryBuffer,
-    TrajectoryError,
-    TrajectoryLimits,
-    covered_steps,
-    parse_command,
-    quintic_hermite,
-)
+from flap_sim.core.trajectory import TrajectoryBuffer, covered_steps, quintic_hermite
 
 CFG = SimConfig()
 LIMITS = TrajectoryLimits(CFG.joint_lower_rad, CFG.joint_upper_rad, max_age_s=1.0,
@@ -258,14 +256,24 @@ def test_coverage_and_prune_bound_memory():
 
 
 def test_sim_config_validation_and_yaml():
-    with pytest.raises(ValueError, match='mode'):
+    with pytest.raises(ValueError, match="mode='warp' not one of realtime, fast, lockstep"):
         SimConfig(mode='warp')
-    with pytest.raises(ValueError, match=r'real_time_factor=0.0 outside the allowed range'):
+    with pytest.raises(ValueError,
+                       match=r'real_time_factor=0.0 outside the allowed range \[0.01, 100\]'):
         SimConfig(real_time_factor=0.0)
-    with pytest.raises(ValueError, match='fast_chunk_steps must be an integer'):
+    with pytest.raises(ValueError,
+                       match=r'fast_chunk_steps=2.5 must be an integer in \[1, 100000\]'):
         SimConfig(fast_chunk_steps=2.5)
-    with pytest.raises(ValueError, match='unknown'):
+    with pytest.raises(ValueError, match='sim: unknown key.s. spam; allowed: '):
         sim_config_from_mapping({'spam': 1})
+    for name, bad in (('dt_s', math.nan), ('splice_blend_s', math.inf), ('stop_time_s', True),
+                      ('max_individuals', False), ('evaluation_chunk', math.nan)):
+        with pytest.raises(ValueError, match=f'{name}=.* must be'):
+            SimConfig(**{name: bad})
+    with pytest.raises(ValueError, match='publish_state=1 must be true or false'):
+        SimConfig(publish_state=1)
+    whole = SimConfig(fast_chunk_steps=40.0, evaluation_threads=np.int64(2))
+    assert type(whole.fast_chunk_steps) is int and type(whole.evaluation_threads) is int
     assert math.degrees(CFG.dihedral_limit_rad) == pytest.approx(45.0)
     assert math.degrees(CFG.twist_limit_rad) == pytest.approx(67.5)
     assert CFG.state_every_steps == 2  # 100 Hz at 5 ms steps

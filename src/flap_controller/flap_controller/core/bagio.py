@@ -13,9 +13,7 @@ directory and is ignored).
 
 from __future__ import annotations
 
-import logging
 import shutil
-import sys
 import time
 from collections.abc import Callable, Iterator
 from io import StringIO
@@ -24,39 +22,12 @@ from typing import Any
 
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 from ruamel.yaml import YAML
 
-LOG = logging.getLogger(__name__)
+from flap_sim.bagtypes import make_typestore
 
-#: Custom message package whose definitions are registered from the installed .msg files.
-CUSTOM_PACKAGES: tuple[str, ...] = ('flap_msgs',)
-
-
-def msg_share_dirs(package: str) -> list[Path]:
-    """Candidate ``share/<package>/msg`` directories (venv prefix, then AMENT_PREFIX_PATH)."""
-    import os
-
-    prefixes = [Path(sys.prefix)]
-    prefixes += [Path(p) for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
-    return [p / 'share' / package / 'msg' for p in prefixes if (p / 'share' / package / 'msg')
-            .is_dir()]
-
-
-def make_typestore() -> Typestore:
-    """The Jazzy typestore plus every installed flap_msgs message."""
-    store = get_typestore(Stores.ROS2_JAZZY)
-    for package in CUSTOM_PACKAGES:
-        dirs = msg_share_dirs(package)
-        if not dirs:
-            LOG.warning('no installed .msg files found for %s', package)
-            continue
-        types: dict[str, Any] = {}
-        for path in sorted(dirs[0].glob('*.msg')):
-            types.update(get_types_from_msg(path.read_text(), f'{package}/msg/{path.stem}'))
-        store.register(types)
-    return store
+__all__ = ['SplitBagWriter', 'bag_topics', 'make_typestore', 'read_messages']
 
 
 def _yaml() -> YAML:
@@ -139,7 +110,7 @@ class SplitBagWriter:
         writer.close()
         seg_dir = writer.path
         meta = _yaml().load((seg_dir / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
-        name = f'{self.path.name}_{self._index}.mcap'
+        name = f'{self.path.name}_{len(self._files)}.mcap'  # rosbag2 numbers files from 0
         (seg_dir / f'{seg_dir.name}.mcap').replace(self.path / name)
         shutil.rmtree(seg_dir, ignore_errors=True)
         if meta['message_count'] > 0:

@@ -77,6 +77,8 @@ class ArchiveWriter:
 
 
 JOURNAL_NAME = 'generations.journal'
+#: The run's bag: a rosbag2 bag directory (``bag/bag_0.mcap`` and ``bag/metadata.yaml``).
+BAG_NAME = 'bag'
 #: First line of every journal file: names the format and its version.
 JOURNAL_HEADER = {'flap_journal': 2}
 #: Keys of a generation record and their kinds: 'int', 'str', 'float', 'genes' (N x 8 floats)

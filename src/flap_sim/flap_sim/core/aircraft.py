@@ -25,10 +25,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-
-def _check(name: str, value: float, lo: float, hi: float) -> None:
-    if not isinstance(value, (int, float)) or not math.isfinite(value) or not lo <= value <= hi:
-        raise ValueError(f'{name}={value!r} outside the allowed range [{lo:g}, {hi:g}]')
+from flap_sim.core.checks import check_float, check_int, check_keys
 
 
 @dataclass(frozen=True)
@@ -81,33 +78,32 @@ class Aircraft:
 
     def __post_init__(self) -> None:
         """Validate every field; errors name the field and the allowed range."""
-        _check('span_m', self.span_m, 0.05, 20.0)
-        _check('wing_area_m2', self.wing_area_m2, 1e-3, 20.0)
-        _check('aspect_ratio', self.aspect_ratio, 1.0, 40.0)
-        _check('mass_kg', self.mass_kg, 0.01, 100.0)
-        _check('half_wing_mass_kg', self.half_wing_mass_kg, 0.0, 0.45 * self.mass_kg)
-        _check('body_pitch_inertia_kgm2', self.body_pitch_inertia_kgm2, 1e-5, 100.0)
-        _check('cg_behind_quarter_chord_m', self.cg_behind_quarter_chord_m, -0.5, 0.5)
-        _check('wrist_fraction', self.wrist_fraction, 0.05, 0.95)
-        if not isinstance(self.strips_per_panel, int) or not 1 <= self.strips_per_panel <= 100:
-            raise ValueError(
-                f'strips_per_panel={self.strips_per_panel!r} outside the allowed range [1, 100]')
+        check_float('span_m', self.span_m, 0.05, 20.0)
+        check_float('wing_area_m2', self.wing_area_m2, 1e-3, 20.0)
+        check_float('aspect_ratio', self.aspect_ratio, 1.0, 40.0)
+        check_float('mass_kg', self.mass_kg, 0.01, 100.0)
+        check_float('half_wing_mass_kg', self.half_wing_mass_kg, 0.0, 0.45 * self.mass_kg)
+        check_float('body_pitch_inertia_kgm2', self.body_pitch_inertia_kgm2, 1e-5, 100.0)
+        check_float('cg_behind_quarter_chord_m', self.cg_behind_quarter_chord_m, -0.5, 0.5)
+        check_float('wrist_fraction', self.wrist_fraction, 0.05, 0.95)
+        object.__setattr__(self, 'strips_per_panel',
+                           check_int('strips_per_panel', self.strips_per_panel, 1, 100))
         if self.lift_slope_per_rad is not None:
-            _check('lift_slope_per_rad', self.lift_slope_per_rad, 0.1, 10.0)
-        _check('zero_lift_angle_rad', self.zero_lift_angle_rad, -0.2, 0.2)
-        _check('profile_drag', self.profile_drag, 0.0, 1.0)
-        _check('oswald_efficiency', self.oswald_efficiency, 0.1, 1.0)
-        _check('stall_angle_rad', self.stall_angle_rad, 0.05, 0.6)
-        _check('stall_width_rad', self.stall_width_rad, 1e-3, 0.3)
-        _check('fuselage_drag_area_m2', self.fuselage_drag_area_m2, 0.0, 1.0)
-        _check('tail_area_m2', self.tail_area_m2, 0.0, 5.0)
-        _check('tail_aspect_ratio', self.tail_aspect_ratio, 0.5, 20.0)
-        _check('tail_arm_m', self.tail_arm_m, 0.0, 5.0)
-        _check('tail_incidence_rad', self.tail_incidence_rad, -0.3, 0.3)
-        _check('tail_profile_drag', self.tail_profile_drag, 0.0, 1.0)
-        _check('downwash_gradient', self.downwash_gradient, 0.0, 1.0)
-        _check('air_density_kgpm3', self.air_density_kgpm3, 0.0, 10.0)
-        _check('gravity_mps2', self.gravity_mps2, 0.0, 100.0)
+            check_float('lift_slope_per_rad', self.lift_slope_per_rad, 0.1, 10.0)
+        check_float('zero_lift_angle_rad', self.zero_lift_angle_rad, -0.2, 0.2)
+        check_float('profile_drag', self.profile_drag, 0.0, 1.0)
+        check_float('oswald_efficiency', self.oswald_efficiency, 0.1, 1.0)
+        check_float('stall_angle_rad', self.stall_angle_rad, 0.05, 0.6)
+        check_float('stall_width_rad', self.stall_width_rad, 1e-3, 0.3)
+        check_float('fuselage_drag_area_m2', self.fuselage_drag_area_m2, 0.0, 1.0)
+        check_float('tail_area_m2', self.tail_area_m2, 0.0, 5.0)
+        check_float('tail_aspect_ratio', self.tail_aspect_ratio, 0.5, 20.0)
+        check_float('tail_arm_m', self.tail_arm_m, 0.0, 5.0)
+        check_float('tail_incidence_rad', self.tail_incidence_rad, -0.3, 0.3)
+        check_float('tail_profile_drag', self.tail_profile_drag, 0.0, 1.0)
+        check_float('downwash_gradient', self.downwash_gradient, 0.0, 1.0)
+        check_float('air_density_kgpm3', self.air_density_kgpm3, 0.0, 10.0)
+        check_float('gravity_mps2', self.gravity_mps2, 0.0, 100.0)
 
     @property
     def chord_m(self) -> float:
@@ -178,10 +174,7 @@ def wing_geometry(aircraft: Aircraft) -> WingGeometry:
 
 def aircraft_from_mapping(values: dict[str, Any]) -> Aircraft:
     """Build an ``Aircraft`` from a mapping; unknown keys raise ``ValueError``."""
-    known = {f.name for f in fields(Aircraft)}
-    unknown = sorted(set(values) - known)
-    if unknown:
-        raise ValueError(f'unknown aircraft parameter(s): {", ".join(unknown)}')
+    check_keys('aircraft', values, (f.name for f in fields(Aircraft)))
     return Aircraft(**values)
 
 

@@ -3,19 +3,22 @@
 Every check raises ``ValueError`` whose message names the field, the value and what is
 allowed, in one form: ``name=value outside the allowed range [lo, hi]``. The rules are the same
 everywhere: a bool is not a number (``True`` is not 1), NaN and infinities are never in a range,
-an integer field refuses 2.5 (and accepts 3.0, which a YAML file may give). Configuration
-mappings are strict: ``check_keys`` refuses a key it does not know and names it.
+an integer field refuses 2.5 (and accepts 3.0, which a YAML file may give); numpy scalars
+count as the numbers they hold. Configuration mappings are strict: ``check_keys`` refuses a
+key it does not know and names it.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Iterable, Mapping
 from typing import Any
 
 
 def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
+    """A real number: int, float or a numpy scalar of either (a bool is not one)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 def check_float(name: str, value: Any, lo: float = -math.inf, hi: float = math.inf, *,
@@ -68,7 +71,9 @@ def check_keys(where: str, mapping: Mapping[str, Any], allowed: Iterable[str]) -
 
 
 def _fmt(bound: float | None) -> str:
-    return '' if bound is None else f'{bound:g}'
+    if bound is None:
+        return ''
+    return str(bound) if isinstance(bound, int) else f'{bound:g}'
 
 
 def _interval(lo: float | None, hi: float | None, open_lo: bool, open_hi: bool) -> str:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+from flap_sim.core.checks import check_float
+
 #: Result status values. ``ok``: valid and level; ``not_level``: flew the whole protocol but left
 #: the altitude band; ``invalid``: a guard ended the run early (see ``reason``).
 STATUS_OK = 'ok'
@@ -33,22 +35,15 @@ class EvaluationProtocol:
     def __post_init__(self) -> None:
         """Validate every field; errors name the field and the allowed range."""
         for f in fields(self):
-            value = getattr(self, f.name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f'{f.name} must be a finite number, got {value!r}')
-        _check_range('duration_s', self.duration_s, 0.1, 3600.0)
-        _check_range('window_s', self.window_s, 0.01, self.duration_s)
-        _check_range('dt_s', self.dt_s, 1e-5, 1e-2)
-        _check_range('initial_speed_mps', self.initial_speed_mps, *INITIAL_SPEED_RANGE_MPS)
-        _check_range('altitude_band_m', self.altitude_band_m, 0.0, 1000.0)
-        _check_range('max_pitch_rad', self.max_pitch_rad, 0.01, math.pi)
-        _check_range('min_airspeed_mps', self.min_airspeed_mps, 0.0, self.max_airspeed_mps)
-        _check_range('max_airspeed_mps', self.max_airspeed_mps, self.min_airspeed_mps, 1000.0)
-
-
-def _check_range(name: str, value: float, lo: float, hi: float) -> None:
-    if not lo <= value <= hi:
-        raise ValueError(f'{name}={value!r} outside the allowed range [{lo:g}, {hi:g}]')
+            check_float(f.name, getattr(self, f.name))
+        check_float('duration_s', self.duration_s, 0.1, 3600.0)
+        check_float('window_s', self.window_s, 0.01, self.duration_s)
+        check_float('dt_s', self.dt_s, 1e-5, 1e-2)
+        check_float('initial_speed_mps', self.initial_speed_mps, *INITIAL_SPEED_RANGE_MPS)
+        check_float('altitude_band_m', self.altitude_band_m, 0.0, 1000.0)
+        check_float('max_pitch_rad', self.max_pitch_rad, 0.01, math.pi)
+        check_float('min_airspeed_mps', self.min_airspeed_mps, 0.0, self.max_airspeed_mps)
+        check_float('max_airspeed_mps', self.max_airspeed_mps, self.min_airspeed_mps, 1000.0)
 
 
 @dataclass(frozen=True)

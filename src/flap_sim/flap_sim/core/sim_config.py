@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from flap_sim.core.checks import check_bool, check_choice, check_float, check_int, check_keys
 from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER
 from flap_sim.core.protocol import INITIAL_SPEED_RANGE_MPS
 
@@ -35,8 +36,8 @@ RANGES: dict[str, tuple[float, float]] = {
     'stop_time_s': (0.001, 10.0),
     'splice_blend_s': (0.0, 1.0),
     'pause_at_s': (-1.0, 1e9),
-    'max_joint_rate_rad_s': (0.1, 1e4),
-    'max_joint_accel_rad_s2': (1.0, 1e7),
+    'max_joint_rate_radps': (0.1, 1e4),
+    'max_joint_accel_radps2': (1.0, 1e7),
     'dihedral_limit_rad': (0.0, math.pi / 2),
     'twist_limit_rad': (0.0, math.pi / 2),
     'evaluation_chunk': (1, 10_000),
@@ -79,8 +80,8 @@ class SimConfig:
     stop_time_s: float = 0.2
     splice_blend_s: float = 0.1
     pause_at_s: float = -1.0
-    max_joint_rate_rad_s: float = 200.0
-    max_joint_accel_rad_s2: float = 1e5
+    max_joint_rate_radps: float = 200.0
+    max_joint_accel_radps2: float = 1e5
     dihedral_limit_rad: float = DIHEDRAL_LIMIT_RAD
     twist_limit_rad: float = TWIST_LIMIT_RAD
     evaluation_chunk: int = 128
@@ -93,11 +94,9 @@ class SimConfig:
 
     def __post_init__(self) -> None:
         """Validate every field; errors name the field and the allowed range or values."""
-        if self.mode not in MODES:
-            raise ValueError(f'mode={self.mode!r} not one of {", ".join(MODES)}')
+        check_choice('mode', self.mode, MODES)
         for name in ('publish_state', 'publish_clock'):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f'{name} must be a bool, got {getattr(self, name)!r}')
+            check_bool(name, getattr(self, name))
         for name in ('aircraft_file', 'frame_id', 'child_frame_id'):
             if not isinstance(getattr(self, name), str):
                 raise ValueError(f'{name} must be a string, got {getattr(self, name)!r}')
@@ -107,12 +106,9 @@ class SimConfig:
         for name, (lo, hi) in RANGES.items():
             value = getattr(self, name)
             if name in INTEGER_FIELDS:
-                if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-                    raise ValueError(f'{name} must be an integer in [{lo}, {hi}], got {value!r}')
-            elif isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f'{name} must be a number in [{lo:g}, {hi:g}], got {value!r}')
-            if not (math.isfinite(value) and lo <= value <= hi):
-                raise ValueError(f'{name}={value!r} outside the allowed range [{lo:g}, {hi:g}]')
+                object.__setattr__(self, name, check_int(name, value, int(lo), int(hi)))
+            else:
+                check_float(name, value, lo, hi)
 
     @property
     def joint_lower_rad(self) -> np.ndarray:
@@ -156,8 +152,8 @@ DESCRIPTIONS: dict[str, str] = {
                       'this time [s] (0: at its next point)',
     'pause_at_s': 'a flight reaching this sim time pauses itself there, as /pause true does, '
                   'and publishes its state [s] (-1: never)',
-    'max_joint_rate_rad_s': 'commanded and interpolated |joint rate| bound [rad/s]',
-    'max_joint_accel_rad_s2': 'commanded and interpolated |joint acceleration| bound',
+    'max_joint_rate_radps': 'commanded and interpolated |joint rate| bound [rad/s]',
+    'max_joint_accel_radps2': 'commanded and interpolated |joint acceleration| bound',
     'dihedral_limit_rad': 'joint limit |DI| [rad] (design box: 45 deg)',
     'twist_limit_rad': 'joint limit |TWi|, |TWe| [rad] (design box: 67.5 deg)',
     'evaluation_chunk': 'evaluate action: individuals per evaluate_batch call',
@@ -181,9 +177,7 @@ def sim_config_from_mapping(values: Mapping[str, Any]) -> SimConfig:
 
     Unknown keys raise ``ValueError`` naming them; ints are accepted for float fields.
     """
-    unknown = sorted(set(values) - set(FIELD_NAMES))
-    if unknown:
-        raise ValueError(f'unknown sim setting(s): {", ".join(unknown)}')
+    check_keys('sim', values, FIELD_NAMES)
     kwargs: dict[str, Any] = {}
     for name, value in values.items():
         if (name in RANGES and name not in INTEGER_FIELDS and isinstance(value, int)

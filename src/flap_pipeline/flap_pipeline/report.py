@@ -3,11 +3,11 @@
 It reads only files the earlier stages wrote (no ROS): ``optimize/`` (run directories with
 ``run.json``, ``archive.csv``, ``hypervolume.png``), ``analysis/`` (``summary.json``, figures,
 ``coefficients.md``), ``fly/`` (``speed_table.csv``, ``speed_traces.png``), ``transitions/``
-(``transitions.png`` and its tables) and, when present, ``baseline/``, ``extend/``
-(``extension.csv``, from ``flap extend``), ``model/`` (``flap analyze`` of the extended
-front), ``calibration/`` (``flap calibrate``: the model the flights use) and
-``fly_uncalibrated/`` (the same flights with the uncalibrated model). A stage that is
-missing is named in the report rather than silently skipped.
+(``transitions.png`` and its tables) and, when present, ``baseline/``, ``calibration/``
+(``flap calibrate``: the model the flights use) and ``fly_uncalibrated/`` (the same flights
+with the uncalibrated model); the search stages' sections (gait families, continuation,
+branches, front check, closed loop) are in ``report_search``. A stage that is missing is named
+in the report rather than silently skipped.
 """
 
 from __future__ import annotations
@@ -20,6 +20,8 @@ import math
 import os
 from pathlib import Path
 from typing import Any
+
+from flap_pipeline import report_flight, report_search
 
 LOG = logging.getLogger(__name__)
 
@@ -106,6 +108,7 @@ def _optimization_section(lines: list[str], out: Path, root: Path) -> int:
     for run in runs:
         _image(lines, out, run / 'hypervolume.png',
                f'Hypervolume per generation, {run.parent.name} {run.name}')
+    report_search.families_section(lines, root)
     return total
 
 
@@ -146,6 +149,8 @@ def _analysis_section(lines: list[str], out: Path, root: Path) -> None:
                  f"{_fmt(summary.get('speed_max_mps'))} | about 6 – 25 (Fig. 1) |")
     lines.append(f"| Pareto points | {summary.get('n_points', '–')} | – |")
     lines.append('')
+    report_search.u_section(lines, root)
+    report_search.extension_section(lines, root)
     _image(lines, out, analysis / 'front.png', 'Merged front (paper Fig. 1)')
     _image(lines, out, analysis / 'parameters.png', 'Parameters against speed (paper Fig. 2)')
     lines.append('### Fitted polynomials (paper Fig. 5)')
@@ -164,37 +169,9 @@ def _analysis_section(lines: list[str], out: Path, root: Path) -> None:
                              f"| {_fmt(row.get('speed_mps'))} | {_fmt(row.get('power_w'))} "
                              f"| {row.get('evaluations')} | {row.get('verdict')} |")
             lines.append('')
+        report_search.baseline_budget_line(lines, root)
         _image(lines, out, baseline / 'baseline.png', 'Single-objective baseline vs the front')
-    _extension_section(lines, out, root)
-
-
-def _extension_section(lines: list[str], out: Path, root: Path) -> None:
-    rows = _read_csv(root / 'extend' / 'extension.csv')
-    if not rows:
-        return
-    lines.append('### Front extension: minimum-power searches beyond the ends of the front')
-    lines.append('')
-    lines.append('Not in the paper. From each end of the NSGA-II front outwards, one target '
-                 'speed at a time, a GA minimizes power with the speed held within 0.25 m/s '
-                 'and level flight required, starting from the nearest gaits already found; '
-                 '`model/` is the innovization of the front with these points.')
-    lines.append('')
-    lines.append('| branch | target m/s | found | speed m/s | power W | evaluations |')
-    lines.append('|---|---|---|---|---|---|')
-    for row in rows:
-        lines.append(f"| {row.get('experiment')} | {_fmt(row.get('target_mps'))} "
-                     f"| {row.get('found')} | {_fmt(row.get('speed_mps'))} "
-                     f"| {_fmt(row.get('power_w'))} | {row.get('evaluations')} |")
-    lines.append('')
-    summary = _read_json(root / 'model' / 'summary.json')
-    if summary:
-        lines.append(f"Extended front: {summary.get('n_points', '–')} points, "
-                     f"{_fmt(summary.get('speed_min_mps'))} – "
-                     f"{_fmt(summary.get('speed_max_mps'))} m/s.")
-        lines.append('')
-    _image(lines, out, root / 'model' / 'front.png', 'Extended front')
-    _image(lines, out, root / 'model' / 'parameters.png',
-           "Parameters against speed over the extended front (the controller's model)")
+    report_search.front_check_section(lines, root)
 
 
 def _flight_section(lines: list[str], out: Path, root: Path) -> None:
@@ -242,6 +219,7 @@ def _flight_section(lines: list[str], out: Path, root: Path) -> None:
                 f" {paper[0] if paper else '–'} | {paper[1] if paper else '–'} |")
         lines.append('')
     _image(lines, out, fly / 'speed_traces.png', 'Speed traces')
+    report_search.closed_loop_section(lines, root, PAPER_SPEED_TABLE)
     trans = root / 'transitions'
     lines.append('## 4. In-flight speed changes with zero-dihedral switching (paper Fig. 4)')
     lines.append('')
@@ -269,6 +247,7 @@ def write_report(root: Path, out: Path | None = None) -> Path:
     _optimization_section(lines, out, root)
     _analysis_section(lines, out, root)
     _flight_section(lines, out, root)
+    report_flight.flight_sections(lines, out, root)
     tmp = out.with_suffix('.md.tmp')
     tmp.write_text('\n'.join(lines) + '\n')
     os.replace(tmp, out)

@@ -6,15 +6,13 @@ import numpy as np
 import pytest
 import yaml
 
-from flap_sim.core.gait_model import (
+from flap_controller.core.gait_model import (
     MODEL_FORMAT,
     GaitModel,
     ParameterModel,
     PiecewiseGaitModel,
-    load_gait_model,
-    model_to_dict,
-    save_gait_model,
 )
+from flap_controller.core.gait_model_file import load_gait_model, model_to_dict, save_gait_model
 from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER, GENE_NAMES
 
 
