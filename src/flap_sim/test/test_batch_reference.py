@@ -93,6 +93,28 @@ def test_outside_box_and_nonfinite_are_invalid():
             assert math.isfinite(got.violation)
 
 
+def test_the_altitude_band_decides_level_flight_and_grades_the_excess():
+    """One flight, judged at bands just above and just below its own altitude deviation: level
+    above, not level below with the excess as its violation, in the batch engine and in the
+    reference alike."""
+    from dataclasses import replace
+
+    protocol = EvaluationProtocol(duration_s=4.0, window_s=2.0)
+    genes = _random(64, 11)
+    flown = [(g, r) for g, r in zip(genes, evaluate_batch(genes, protocol), strict=True)
+             if r.status != 'invalid' and r.altitude_band_m > 0.05]
+    assert flown, 'no gait flew the short protocol'
+    gait, first = flown[0]
+    dev = first.altitude_band_m
+    for band, status in ((dev + 0.01, 'ok'), (dev - 0.01, 'not_level')):
+        judged = replace(protocol, altitude_band_m=band)
+        for r in (evaluate_batch(gait[None, :], judged)[0], evaluate_reference(gait, judged)):
+            assert r.status == status, (band, dev, r)
+            assert r.violation == (pytest.approx(dev - band, abs=1e-6) if status == 'not_level'
+                                   else 0.0)
+            assert r.altitude_band_m == pytest.approx(dev, rel=1e-6)  # mixed precision
+
+
 def test_invalid_violation_grows_when_earlier():
     protocol = EvaluationProtocol(duration_s=5.0, window_s=1.0)
     results = [r for r in evaluate_batch(_random(200, 6), protocol) if r.status == 'invalid']
