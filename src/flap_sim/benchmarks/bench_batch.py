@@ -1,4 +1,4 @@
-"""Batch-engine throughput, lane (SIMD) kernel vs the previous scalar kernel, side by side.
+"""Batch-engine throughput, lane (SIMD) kernel vs the one-gait-per-thread scalar kernel.
 
 Usage: .venv/bin/python src/flap_sim/benchmarks/bench_batch.py [--population 64] [--cores 2]
        [--duration 60] [--repeats 3] [--random]

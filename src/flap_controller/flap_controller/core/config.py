@@ -74,23 +74,17 @@ class ControllerConfig:
     closed_loop : bool
         PI correction of the model input speed from the measured speed.
     kp, ki : float
-        PI gains (per m/s of error; ki per second). The defaults are a slow integral: the
-        aircraft's longitudinal motion is lightly damped (tens of seconds), and each correction
-        is a gait switch, so a fast loop excites it (measured with the demo model, 120 s
-        flights: kp 0.3, ki 0.1 over 6 wingbeats gave 14 % error at 11 m/s and a crash at 10;
-        kp 0, ki 0.02 over 20 wingbeats gives 0.1-0.5 % at 11-15 m/s).
+        PI gains (per m/s of error; ki per second). The defaults are a slow pure integral,
+        because each correction is a gait switch and the longitudinal motion is lightly damped
+        (docs/design.md, "A slow closed loop", has the measurements behind them).
     max_correction_mps : float
         Bound on the correction added to the desired speed.
     closed_loop_wingbeats : int
         Wingbeats averaged per measurement, and between two corrections.
     closed_loop_deadband_mps : float
-        Changes of the model speed smaller than this do not trigger a switch. Each correction
-        is a gait switch, and a switch re-excites the phugoid (120 s flights, one each): with
-        20 wingbeats and 0.05 m/s the README's piecewise model stayed within 1 % at 8 of 9
-        speeds, not at 20 m/s (2.6 %: the loop sampled a +-3 m/s oscillation and switched
-        every 5 s), though the demo's model gave 0.2 / 0.0 / 0.3 % at 11 / 13 / 15 m/s; with
-        these defaults (40, 0.3) all nine (8-25 m/s) were within 0.3 %, the demo's
-        0.7 / 0.9 / 0.7 %.
+        Changes of the model speed smaller than this do not trigger a switch: a switch
+        re-excites the phugoid, so the loop switches only for a clear error (docs/design.md,
+        "A slow closed loop").
     speed_source : str
         ``flight_state`` (FlightState vx) or ``odom`` (Odometry twist.linear.x).
     closed_loop_mode : str
