@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
+from helpers.procs import processes_with
 
 from flap_optimizer.core.archive import read_csv_columns
 from flap_optimizer.core.backend import LocalBackend
@@ -25,20 +26,6 @@ SPEC = {'algorithm': {'population': POP, 'generations': 3, 'initial_population':
         'protocol': {'duration_s': 3.0, 'window_s': 1.0},
         'runs': {'experiments': ['max_speed'], 'runs': 1, 'master_seed': 5},
         'evaluation': {'backend': 'ros', 'chunk_size': 2, 'goal_timeout_s': 120.0}}
-
-
-def _processes_with(text):
-    """PIDs whose command line holds ``text``."""
-    pids = []
-    for entry in Path('/proc').iterdir():
-        if entry.name.isdigit():
-            try:
-                cmdline = (entry / 'cmdline').read_bytes().replace(b'\0', b' ').decode()
-            except OSError:
-                continue
-            if text in cmdline:
-                pids.append(int(entry.name))
-    return pids
 
 
 def _local_reference(tmp_path, spec):
@@ -69,7 +56,7 @@ def test_killed_managed_sim_is_replaced_and_every_individual_evaluated_once(tmp_
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline:
             if archive.exists() and len(archive.read_text().splitlines()) > POP:
-                pids = _processes_with(f'__ns:={root}sim0')
+                pids = processes_with(f'__ns:={root}sim0')
                 if pids:
                     for pid in pids:
                         os.kill(pid, signal.SIGKILL)
@@ -85,7 +72,7 @@ def test_killed_managed_sim_is_replaced_and_every_individual_evaluated_once(tmp_
         run_with_ros(cfg, tmp_path / 'ros', resume=False)
     finally:
         thread.join(timeout=5)
-        left = _processes_with(f'__ns:={root}')
+        left = processes_with(f'__ns:={root}')
         for pid in left:
             os.kill(pid, signal.SIGKILL)
     assert killed, 'sim0 was never killed'

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from helpers.procs import processes_with
 
 from flap_optimizer.core.backend import LocalBackend
 from flap_optimizer.core.checkpoint import load_checkpoint
@@ -150,22 +151,6 @@ def test_kill9_at_point_then_resume_equals_uninterrupted(tmp_path, reference, na
     assert_same_run(run, reference)
 
 
-def _processes_with(text):
-    """PIDs whose command line holds ``text`` (the managed sims of a killed optimizer)."""
-    pids = []
-    for entry in Path('/proc').iterdir():
-        if entry.name.isdigit():
-            try:
-                cmdline = (entry / 'cmdline').read_bytes().replace(b'\0', b' ').decode()
-            except OSError:
-                continue
-            if text in cmdline:
-                pids.append(int(entry.name))
-    return pids
-
-
-@pytest.mark.ros
-@pytest.mark.slow  # 10-16 s on an idle 2-core machine, 25-50 s under load
 def test_kill9_of_a_ros_backend_run_with_managed_sims_then_resume(tmp_path, reference):
     """``flap optimize --backend ros`` (one managed ``sim`` process over DDS) SIGKILLed
     between generation 2's records and its checkpoint; its sim dies with it (parent-death
@@ -184,9 +169,9 @@ def test_kill9_of_a_ros_backend_run_with_managed_sims_then_resume(tmp_path, refe
         assert 'sim instances ready' in text, text[-3000:]
         marker = f'__ns:=/flap_{proc.pid}/'
         deadline = time.monotonic() + 15
-        while _processes_with(marker) and time.monotonic() < deadline:
+        while processes_with(marker) and time.monotonic() < deadline:
             time.sleep(0.1)
-        leftovers = _processes_with(marker)
+        leftovers = processes_with(marker)
         assert leftovers == [], 'a managed sim outlived the killed optimizer'
         run = out / RUN
         state = load_checkpoint(run / 'checkpoint.pkl')

@@ -13,15 +13,12 @@ in the report rather than silently skipped.
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import logging
-import math
 import os
 from pathlib import Path
-from typing import Any
 
 from flap_pipeline import report_flight, report_search
+from flap_pipeline.readers import fmt, image, read_csv, read_json
 
 LOG = logging.getLogger(__name__)
 
@@ -36,36 +33,12 @@ PAPER_RUNS = 6
 EXHAUSTIVE_GRID = 10 ** 8
 
 
-def _read_json(path: Path) -> dict[str, Any] | None:
-    try:
-        return dict(json.loads(path.read_text()))
-    except (OSError, ValueError):
-        return None
-
-
-def _read_csv(path: Path) -> list[dict[str, str]]:
-    try:
-        with open(path, newline='') as f:
-            return list(csv.DictReader(f))
-    except OSError:
-        return []
-
-
 def _count_rows(path: Path) -> int:
     try:
         with open(path, 'rb') as f:
             return max(sum(1 for _ in f) - 1, 0)
     except OSError:
         return 0
-
-
-def _image(lines: list[str], out: Path, path: Path, caption: str) -> None:
-    if path.is_file() and path.stat().st_size > 0:
-        lines.append(f'![{caption}]({os.path.relpath(path, out.parent)})')
-        lines.append('')
-    else:
-        lines.append(f'*{caption}: not produced ({path.name} missing).*')
-        lines.append('')
 
 
 def _include(lines: list[str], path: Path) -> None:
@@ -87,7 +60,7 @@ def _optimization_section(lines: list[str], out: Path, root: Path) -> int:
     lines.append('|---|---|---|---|---|---|---|---|')
     total = 0
     for run in runs:
-        meta = _read_json(run / 'run.json') or {}
+        meta = read_json(run / 'run.json') or {}
         n = _count_rows(run / 'archive.csv')
         total += n
         timing = meta.get('timing', {}) if isinstance(meta.get('timing'), dict) else {}
@@ -97,7 +70,7 @@ def _optimization_section(lines: list[str], out: Path, root: Path) -> int:
             f"| {meta.get('experiment', '?')} | {meta.get('run', '?')} | {meta.get('seed', '?')} "
             f"| {meta.get('generations', algo.get('generations', '?'))} "
             f"| {algo.get('population', '?')} | {n} "
-            f"| {_fmt(timing.get('evaluation_s'))} | {_fmt(timing.get('algorithm_s'))} |")
+            f"| {fmt(timing.get('evaluation_s'))} | {fmt(timing.get('algorithm_s'))} |")
     lines.append('')
     paper_total = PAPER_EVALUATIONS_PER_RUN * PAPER_RUNS
     lines.append(f'Evaluations: **{total:,}** here, against {paper_total:,} in the paper '
@@ -106,7 +79,7 @@ def _optimization_section(lines: list[str], out: Path, root: Path) -> int:
                  f'({EXHAUSTIVE_GRID / max(total, 1):,.0f} times more than here).')
     lines.append('')
     for run in runs:
-        _image(lines, out, run / 'hypervolume.png',
+        image(lines, out, run / 'hypervolume.png',
                f'Hypervolume per generation, {run.parent.name} {run.name}')
     report_search.families_section(lines, root)
     return total
@@ -122,37 +95,29 @@ def _model_domain(path: Path) -> tuple[float, float] | None:
         return None
 
 
-def _fmt(value: Any, digits: int = 2) -> str:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        return '–'
-    return f'{number:.{digits}f}' if math.isfinite(number) else '–'
-
-
 def _analysis_section(lines: list[str], out: Path, root: Path) -> None:
     analysis = root / 'analysis'
     lines.append('## 2. The speed–power front and innovization')
     lines.append('')
-    summary = _read_json(analysis / 'summary.json')
+    summary = read_json(analysis / 'summary.json')
     if summary is None:
         lines.append('*No analysis found (`analysis/summary.json` missing).*')
         lines.append('')
         return
     lines.append('| | here | paper |')
     lines.append('|---|---|---|')
-    lines.append(f"| minimum power [W] | {_fmt(summary.get('min_power_w'))} "
+    lines.append(f"| minimum power [W] | {fmt(summary.get('min_power_w'))} "
                  f'| {PAPER_MIN_POWER_W:g} |')
-    lines.append(f"| speed at minimum power [m/s] | {_fmt(summary.get('min_power_speed_mps'))} "
+    lines.append(f"| speed at minimum power [m/s] | {fmt(summary.get('min_power_speed_mps'))} "
                  f'| {PAPER_MIN_POWER_SPEED_MPS:g} |')
-    lines.append(f"| speed range on the front [m/s] | {_fmt(summary.get('speed_min_mps'))} – "
-                 f"{_fmt(summary.get('speed_max_mps'))} | about 6 – 25 (Fig. 1) |")
+    lines.append(f"| speed range on the front [m/s] | {fmt(summary.get('speed_min_mps'))} – "
+                 f"{fmt(summary.get('speed_max_mps'))} | about 6 – 25 (Fig. 1) |")
     lines.append(f"| Pareto points | {summary.get('n_points', '–')} | – |")
     lines.append('')
     report_search.u_section(lines, root)
     report_search.extension_section(lines, root)
-    _image(lines, out, analysis / 'front.png', 'Merged front (paper Fig. 1)')
-    _image(lines, out, analysis / 'parameters.png', 'Parameters against speed (paper Fig. 2)')
+    image(lines, out, analysis / 'front.png', 'Merged front (paper Fig. 1)')
+    image(lines, out, analysis / 'parameters.png', 'Parameters against speed (paper Fig. 2)')
     lines.append('### Fitted polynomials (paper Fig. 5)')
     lines.append('')
     _include(lines, analysis / 'coefficients.md')
@@ -160,17 +125,17 @@ def _analysis_section(lines: list[str], out: Path, root: Path) -> None:
     if baseline.is_dir():
         lines.append('### Single-objective baseline (the paper: dominated by NSGA-II)')
         lines.append('')
-        rows = _read_csv(baseline / 'baseline.csv')
+        rows = read_csv(baseline / 'baseline.csv')
         if rows:
             lines.append('| target m/s | found | speed m/s | power W | evaluations | verdict |')
             lines.append('|---|---|---|---|---|---|')
             for row in rows:
                 lines.append(f"| {row.get('target_mps')} | {row.get('found')} "
-                             f"| {_fmt(row.get('speed_mps'))} | {_fmt(row.get('power_w'))} "
+                             f"| {fmt(row.get('speed_mps'))} | {fmt(row.get('power_w'))} "
                              f"| {row.get('evaluations')} | {row.get('verdict')} |")
             lines.append('')
         report_search.baseline_budget_line(lines, root)
-        _image(lines, out, baseline / 'baseline.png', 'Single-objective baseline vs the front')
+        image(lines, out, baseline / 'baseline.png', 'Single-objective baseline vs the front')
     report_search.front_check_section(lines, root)
 
 
@@ -189,16 +154,16 @@ def _flight_section(lines: list[str], out: Path, root: Path) -> None:
                      '11 m/s, last 20 s), so inside the domain the calibrated error is small by '
                      'construction; the in-flight changes below are the harder test.')
         lines.append('')
-        _image(lines, out, root / 'calibration' / 'calibration.png', 'Model calibration')
+        image(lines, out, root / 'calibration' / 'calibration.png', 'Model calibration')
     if domain:
         lines.append(f'The speed model is valid over {domain[0]:.2f} – {domain[1]:.2f} m/s (the '
                      'speeds its gaits fly); the controller clamps a desired speed '
                      'outside it to the nearest end, with a warning, so those rows measure the '
                      'clamped gait.')
         lines.append('')
-    rows = _read_csv(fly / 'speed_table.csv')
+    rows = read_csv(fly / 'speed_table.csv')
     uncal = {float(r.get('desired_mps', 'nan')): r
-             for r in _read_csv(root / 'fly_uncalibrated' / 'speed_table.csv')}
+             for r in read_csv(root / 'fly_uncalibrated' / 'speed_table.csv')}
     if not rows:
         lines.append('*No constant-speed flights found (`fly/speed_table.csv` missing).*')
         lines.append('')
@@ -210,20 +175,20 @@ def _flight_section(lines: list[str], out: Path, root: Path) -> None:
         for row in rows:
             desired = float(row.get('desired_mps', 'nan'))
             paper = PAPER_SPEED_TABLE.get(desired)
-            cell = (f" {_fmt(uncal.get(desired, {}).get('abs_error_pct'), 1)} |"
+            cell = (f" {fmt(uncal.get(desired, {}).get('abs_error_pct'), 1)} |"
                     if uncal else '')
             lines.append(
-                f"| {desired:g} | {_fmt(row.get('mean_mps'))} "
-                f"| {_fmt(row.get('abs_error_pct'), 1)}"
-                f" | {_fmt(row.get('altitude_change_m'))} |{cell}"
+                f"| {desired:g} | {fmt(row.get('mean_mps'))} "
+                f"| {fmt(row.get('abs_error_pct'), 1)}"
+                f" | {fmt(row.get('altitude_change_m'))} |{cell}"
                 f" {paper[0] if paper else '–'} | {paper[1] if paper else '–'} |")
         lines.append('')
-    _image(lines, out, fly / 'speed_traces.png', 'Speed traces')
+    image(lines, out, fly / 'speed_traces.png', 'Speed traces')
     report_search.closed_loop_section(lines, root, PAPER_SPEED_TABLE)
     trans = root / 'transitions'
     lines.append('## 4. In-flight speed changes with zero-dihedral switching (paper Fig. 4)')
     lines.append('')
-    _image(lines, out, trans / 'transitions.png', 'Transitions')
+    image(lines, out, trans / 'transitions.png', 'Transitions')
     for md in sorted(trans.glob('*.md')):
         _include(lines, md)
 
@@ -240,7 +205,7 @@ def write_report(root: Path, out: Path | None = None) -> Path:
              'sinusoid parameters, innovization of the Pareto set, and an open-loop speed '
              'controller flown through the ROS 2 nodes. Every table sits beside the '
              "paper's numbers.", '']
-    config = _read_json(root / 'pipeline.json')
+    config = read_json(root / 'pipeline.json')
     if config:
         lines.append('Pipeline settings: ' + ', '.join(f'`{k}={v}`' for k, v in config.items()))
         lines.append('')

@@ -9,11 +9,10 @@ from which it draws ``memory/memory.png``. Each table sits beside issue 14's tar
 
 from __future__ import annotations
 
-import csv
-import math
-import os
 import re
 from pathlib import Path
+
+from flap_pipeline.readers import fmt, image, number, read_csv
 
 #: Issue 14's targets for the closed loop.
 TARGET_ERROR_PCT = 3.0
@@ -23,35 +22,13 @@ TARGET_EXCURSION_M = 10.0
 TARGET_MEMORY_ALTITUDE_M = 5.0
 
 
-def _rows(path: Path) -> list[dict[str, str]]:
-    try:
-        with open(path, newline='') as fh:
-            return list(csv.DictReader(fh))
-    except OSError:
-        return []
-
-
-def _num(row: dict[str, str], key: str) -> float:
-    try:
-        return float(row.get(key, 'nan'))
-    except ValueError:
-        return math.nan
-
-
-def _fmt(value: float, digits: int = 2) -> str:
-    return f'{value:.{digits}f}' if math.isfinite(value) else 'n/a'
-
-
-def _image(lines: list[str], out: Path, path: Path, caption: str) -> None:
-    if path.is_file() and path.stat().st_size > 0:
-        lines += [f'![{caption}]({os.path.relpath(path, out.parent)})', '']
-    else:
-        lines += [f'*{caption}: not produced ({path.name} missing).*', '']
+def _na(value: float, digits: int = 2) -> str:
+    return fmt(value, digits, missing='n/a')
 
 
 def transitions_section(lines: list[str], out: Path, root: Path) -> None:
     """Per-step metrics of the schedule, open and closed loop side by side, and the figures."""
-    runs = [(name, _rows(root / name / 'transitions.csv'))
+    runs = [(name, read_csv(root / name / 'transitions.csv'))
             for name in ('transitions', 'transitions_closed')]
     runs = [(name, rows) for name, rows in runs if rows]
     lines += ['### In-flight speed changes: per-step metrics', '']
@@ -71,23 +48,23 @@ def transitions_section(lines: list[str], out: Path, root: Path) -> None:
     for name, rows in runs:
         loop = 'closed (phugoid)' if name.endswith('closed') else 'open'
         for r in rows:
-            err, settle = _num(r, 'last_error_pct'), _num(r, 'settling_time_s')
-            ptp = _num(r, 'residual_ptp_mps')
+            err, settle = number(r.get('last_error_pct')), number(r.get('settling_time_s'))
+            ptp = number(r.get('residual_ptp_mps'))
             ok = (err <= TARGET_ERROR_PCT and settle <= TARGET_SETTLING_S
                   and ptp <= TARGET_PTP_MPS)
-            lines.append(f"| {loop} | {_fmt(_num(r, 't_command_s'), 1)} "
-                         f"| {_fmt(_num(r, 'desired_mps'), 1)} | {_fmt(settle, 1)} "
-                         f"| {_fmt(ptp)} | {_fmt(err, 1)} "
-                         f"| {_fmt(_num(r, 'step_altitude_change_m'), 1)} "
+            lines.append(f"| {loop} | {_na(number(r.get('t_command_s')), 1)} "
+                         f"| {_na(number(r.get('desired_mps')), 1)} | {_na(settle, 1)} "
+                         f"| {_na(ptp)} | {_na(err, 1)} "
+                         f"| {_na(number(r.get('step_altitude_change_m')), 1)} "
                          f"| {'yes' if ok else 'no'} |")
     lines.append('')
     for name, rows in runs:
-        excursion = _num(rows[0], 'max_altitude_excursion_m')
+        excursion = number(rows[0].get('max_altitude_excursion_m'))
         verdict = 'within' if excursion <= TARGET_EXCURSION_M else 'outside'
-        lines.append(f'- {name}: largest altitude excursion {_fmt(excursion, 1)} m ({verdict} '
+        lines.append(f'- {name}: largest altitude excursion {_na(excursion, 1)} m ({verdict} '
                      f'±{TARGET_EXCURSION_M:g} m).')
     lines.append('')
-    _image(lines, out, root / 'transitions_closed' / 'transitions.png',
+    image(lines, out, root / 'transitions_closed' / 'transitions.png',
            'In-flight speed changes, closed loop (phugoid)')
 
 
@@ -98,7 +75,7 @@ def _memory_runs(base: Path) -> dict[float, dict[float, dict[str, str]]]:
         match = re.fullmatch(r'init([0-9.]+)', path.parent.name)
         if not match:
             continue
-        runs[float(match.group(1))] = {_num(r, 'desired_mps'): r for r in _rows(path)}
+        runs[float(match.group(1))] = {number(r.get('desired_mps')): r for r in read_csv(path)}
     return runs
 
 
@@ -114,8 +91,8 @@ def plot_memory(tables: dict[str, dict[float, dict[float, dict[str, str]]]],
     for (label, runs), style in zip(tables.items(), ('-o', '--s'), strict=False):
         for i, (v0, rows) in enumerate(sorted(runs.items())):
             desired = sorted(rows)
-            err = [_num(rows[d], 'abs_error_pct') for d in desired]
-            dz = [_num(rows[d], 'altitude_change_m') for d in desired]
+            err = [number(rows[d].get('abs_error_pct')) for d in desired]
+            dz = [number(rows[d].get('altitude_change_m')) for d in desired]
             ae.plot(desired, err, style, color=f'C{i}', label=f'{label}, start {v0:g} m/s')
             az.plot(desired, dz, style, color=f'C{i}')
     ae.axhline(TARGET_ERROR_PCT, color='0.5', lw=0.8, ls=':')
@@ -159,12 +136,12 @@ def memory_section(lines: list[str], out: Path, root: Path) -> None:
             for v0 in starts:
                 row = runs[v0].get(desired)
                 cells.append('–' if row is None else
-                             f"{_fmt(_num(row, 'abs_error_pct'), 1)} / "
-                             f"{_fmt(_num(row, 'altitude_change_m'), 1)}")
+                             f"{_na(number(row.get('abs_error_pct')), 1)} / "
+                             f"{_na(number(row.get('altitude_change_m')), 1)}")
             lines.append(f'| {label} | {desired:g} | ' + ' | '.join(cells) + ' |')
     lines.append('')
     figure = plot_memory(tables, root / 'memory' / 'memory.png')
-    _image(lines, out, figure, 'Memory effect')
+    image(lines, out, figure, 'Memory effect')
 
 
 def flight_sections(lines: list[str], out: Path, root: Path) -> None:

@@ -78,20 +78,14 @@ def sub_front(front: MergedFront, index: np.ndarray) -> MergedFront:
                                run_index=front.run_index[index], gaps=())
 
 
-def flight_score(model: AnyGaitModel, speeds: np.ndarray,
-                 evaluator: Evaluator) -> tuple[float, list[dict[str, Any]]]:
+def flight_score(model: AnyGaitModel, speeds: np.ndarray, evaluator: Evaluator) -> float:
     """Share of ``speeds`` whose model gait flies level within ``CHECK_TOLERANCE``."""
     genes = np.array([model.kinematics(float(v)) for v in speeds])
-    results = list(evaluator(genes))
-    rows = []
     good = 0
-    for v, r in zip(speeds, results, strict=True):
+    for v, r in zip(speeds, evaluator(genes), strict=True):
         error = abs(r.speed_mps - v) / v if math.isfinite(r.speed_mps) else math.inf
-        ok = r.status == STATUS_OK and error <= CHECK_TOLERANCE
-        good += ok
-        rows.append({'speed_mps': float(v), 'flown_mps': float(r.speed_mps),
-                     'status': r.status, 'counts': bool(ok)})
-    return good / len(speeds), rows
+        good += r.status == STATUS_OK and error <= CHECK_TOLERANCE
+    return good / len(speeds)
 
 
 def check_speeds(front: MergedFront, branches: Sequence[np.ndarray]) -> np.ndarray:
@@ -109,8 +103,8 @@ def choose_model(single: GaitModel, pieces: Sequence[GaitModel], speeds: np.ndar
         return single, {'chosen': 'single',
                         'reason': 'several branches, but no flight check was run'}
     piecewise = PiecewiseGaitModel(tuple(pieces), {'branches': len(pieces)})
-    score_single, _ = flight_score(single, speeds, evaluator)
-    score_pieces, _ = flight_score(piecewise, speeds, evaluator)
+    score_single = flight_score(single, speeds, evaluator)
+    score_pieces = flight_score(piecewise, speeds, evaluator)
     better = score_pieces >= score_single + CHOICE_MARGIN
     reason = (f'of {speeds.size} speeds spread over the branches, the branch fits fly '
               f'{score_pieces:.0%} level within {CHECK_TOLERANCE:.0%}, one fit '

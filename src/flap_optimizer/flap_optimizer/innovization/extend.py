@@ -265,26 +265,40 @@ def extend_front(front_csv: Path, out_dir: Path, evaluator: Evaluator,
 
 
 def write_stops(sides: dict[str, list[BaselineResult]], front_mps: tuple[float, float],
-                settings: ExtendSettings, path: Path) -> dict[str, Any]:
-    """``extension.json``: per side, how far the walk got, where it stopped and at what cost."""
+                settings: ExtendSettings, path: Path,
+                experiments: dict[str, str] | None = None) -> dict[str, Any]:
+    """``extension.json``: per side, how far the walk got, where it stopped and at what cost.
+
+    A side is named by its experiment, or mapped to one by ``experiments`` (the walks of
+    ``walks.extend_branch_ends``, whose entries then also say their experiment). A side whose
+    last result is flagged ``extra['inside_u']`` stopped there because another family flies
+    that speed cheaper.
+    """
     info: dict[str, Any] = {'start_front_mps': list(front_mps), 'step_mps': settings.step_mps,
                             'evaluations_per_target': settings.evaluations, 'sides': {}}
-    for experiment, results in sides.items():
+    for side, results in sides.items():
+        experiment = (experiments or {}).get(side, side)
         found = [r for r in results if r.found]
-        last = results[-1] if results and not results[-1].found else None
-        up = experiment == 'max_speed' or experiment.endswith(' up')
-        reached = (max if up else min)(
+        last = results[-1] if results else None
+        reached = (max if experiment == 'max_speed' else min)(
             (r.speed_mps for r in found if not r.extra.get('inside_u')), default=None)
-        if last is not None:
+        stopped: float | None = None
+        if last is not None and last.extra.get('inside_u'):
+            why = (f'its gait at {last.speed_mps:.2f} m/s ({last.power_w:.0f} W) lies inside '
+                   'the U: another family flies it cheaper')
+            stopped = last.target_mps
+        elif last is not None and not last.found:
             why = f'no level gait at {last.target_mps:g} m/s'
+            stopped = last.target_mps
         else:
             why = 'the last target was reached (the walk hit its bound)'
-        info['sides'][experiment] = {
+        info['sides'][side] = {
             'targets': len(results), 'reached': len(found),
-            'furthest_speed_mps': reached,
-            'stopped_at_target_mps': last.target_mps if last is not None else None,
+            'furthest_speed_mps': reached, 'stopped_at_target_mps': stopped,
             'stop_reason': why,
             'evaluations': int(sum(r.evaluations for r in results))}
+        if experiments:
+            info['sides'][side]['experiment'] = experiment
     path.write_text(json.dumps(info, indent=2) + '\n', encoding='utf-8')
     return info
 

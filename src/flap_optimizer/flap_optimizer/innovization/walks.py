@@ -13,7 +13,6 @@ flies that speed cheaper, so the walk can only add dominated points.
 from __future__ import annotations
 
 import csv
-import json
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -139,16 +138,7 @@ def extend_branch_ends(front_csv: Path, out_dir: Path, evaluator: Evaluator,
                 writer.writerow([name, w.experiment, repr(r.target_mps), r.found,
                                  bool(r.extra.get('inside_u')), *cells, r.evaluations,
                                  r.feasible_evaluations, *genes_out])
-    info = write_stops({name: results for name, (_, results) in walks.items()},
-                       (float(speed.min()), float(speed.max())), settings,
-                       out_dir / 'extension.json')
-    for name, (w, results) in walks.items():
-        if results and results[-1].extra.get('inside_u'):
-            info['sides'][name]['stop_reason'] = (
-                f'its gait at {results[-1].speed_mps:.2f} m/s ({results[-1].power_w:.0f} W) '
-                'lies inside the U: another family flies it cheaper')
-            info['sides'][name]['stopped_at_target_mps'] = results[-1].target_mps
-        info['sides'][name]['experiment'] = w.experiment
-    (out_dir / 'extension.json').write_text(json.dumps(info, indent=2) + '\n',
-                                             encoding='utf-8')
+    write_stops({name: results for name, (_, results) in walks.items()},
+                (float(speed.min()), float(speed.max())), settings, out_dir / 'extension.json',
+                experiments={name: w.experiment for name, (w, _) in walks.items()})
     return walks
