@@ -111,3 +111,19 @@ def test_unusable_seed_files_are_refused_naming_the_file(tmp_path):
         load_seed_gaits(tmp_path / 'missing.csv')
     with pytest.raises(ValueError, match='samples_per_stratum=0'):
         FamilySettings(samples_per_stratum=0)
+
+
+def test_seed_gaits_open_only_the_named_experiments_populations(tmp_path):
+    from flap_optimizer.core.config import ExperimentConfig
+    from flap_optimizer.core.runner import build_algorithm
+
+    run_families(SlowFamily(), FamilySettings(samples_per_stratum=100, seeds=8, seed=2), tmp_path)
+    seeds = load_seed_gaits(tmp_path / 'families.csv')
+    config = ExperimentConfig().with_overrides(
+        algorithm__population=40, algorithm__initial_population='seeded',
+        algorithm__seed_gaits=str(tmp_path / 'families.csv'),
+        algorithm__seed_experiments=['min_speed'])
+    slow = build_algorithm(config, 7, 'min_speed').initialization.sampling
+    fast = build_algorithm(config, 7, 'max_speed').initialization.sampling
+    assert np.array_equal(slow[:8], seeds)
+    assert np.array_equal(fast, seeded_population(40, 7))  # no seed gaits for max_speed

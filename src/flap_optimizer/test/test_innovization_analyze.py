@@ -236,3 +236,13 @@ def test_speed_range_fits_one_stretch_of_the_front(experiment_dir, tmp_path):
     assert rows and all(float(r['power_w']) >= 30.0 and float(r['speed_mps']) >= 12.0
                         for r in rows)
     assert min(float(r['speed_mps']) for r in rows) > 15.0  # 30 W is reached at 15.2 m/s
+
+
+def test_nsga2_total_leaves_out_the_front_extensions(tmp_path):
+    """The baseline's budget is what NSGA-II spent: an extension run (run100) is not counted."""
+    rng = np.random.default_rng(3)
+    write_run(tmp_path, 'max_speed', 0, np.linspace(10.7, 20.0, 30), rng, archive_rows=500)
+    write_run(tmp_path, 'max_speed', 100, np.linspace(20.5, 22.0, 4), rng, archive_rows=40)
+    summary = analyze([tmp_path], tmp_path / 'out').summary
+    assert summary['evaluations']['total'] == 540
+    assert summary['evaluations']['nsga2_total'] == 500
