@@ -26,7 +26,9 @@ SCHEDULE=0:11,20:15,40:8,60:20,80:11
 mkdir -p "$OUT"
 start=$(date +%s)
 
-stamp() { cat "$@" 2>/dev/null | sha256sum | cut -c1-16; }
+# stamp FILE...: hash of the files' contents; a missing file (an optional input: the paper mode has no
+# families stage) hashes as empty instead of failing the pipeline under pipefail
+stamp() { { cat "$@" 2>/dev/null || true; } | sha256sum | cut -c1-16; }
 fresh() { [ -f "$1/.stamp" ] && [ "$(cat "$1/.stamp")" = "$2" ]; }
 mark() { echo "$2" > "$1/.stamp"; }
 stage() { printf '\n=== [%s] %s (elapsed %ds)\n' "$MODE" "$*" "$(( $(date +%s) - start ))"; }
