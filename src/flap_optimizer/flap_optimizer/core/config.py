@@ -1,6 +1,6 @@
 """Experiment spec: YAML -> frozen, validated dataclasses (their defaults are the paper's).
 
-A spec file has up to six sections, every key optional, unknown keys rejected::
+A spec file has up to seven sections, every key optional, unknown keys rejected::
 
     algorithm:   {population, generations, crossover_prob, crossover_eta, mutation_eta,
                   mutation_prob_var, initial_population: random|seeded}
@@ -8,6 +8,7 @@ A spec file has up to six sections, every key optional, unknown keys rejected::
     runs:        {experiments: [max_speed, min_speed], runs, master_seed}
     evaluation:  {backend: ros|local, instances, threads, chunk_size, goal_timeout_s, retries}
     hypervolume: {speed_min_mps, speed_max_mps, power_ref_w}
+    robustness:  {initial_speeds_mps: [], speed_tolerance}   (gaits scored from several starts)
     aircraft:    path of an aircraft YAML, or null for the built-in aircraft
 """
 
@@ -21,7 +22,7 @@ from typing import Any
 import yaml
 
 from flap_sim.core.checks import check_choice, check_float, check_int, check_keys
-from flap_sim.core.protocol import EvaluationProtocol
+from flap_sim.core.protocol import INITIAL_SPEED_RANGE_MPS, EvaluationProtocol
 
 #: The two searches of the paper, each against minimum power.
 EXPERIMENTS: tuple[str, ...] = ('max_speed', 'min_speed')
@@ -146,6 +147,39 @@ class HypervolumeConfig:
 
 
 @dataclass(frozen=True)
+class RobustnessConfig:
+    """Gaits robust to their start (issue 14, the paper's second proposal): with
+    ``initial_speeds_mps`` set, every gait is flown from each of these initial speeds (instead of
+    the protocol's one) and scored by ``core.robust.combine``: level only if level from every
+    start and its mean speeds agree within ``speed_tolerance`` (relative). Empty: off."""
+
+    initial_speeds_mps: tuple[float, ...] = ()
+    speed_tolerance: float = 0.03
+
+    def __post_init__(self) -> None:
+        """Validate; errors name the field and its allowed range."""
+        speeds = self.initial_speeds_mps
+        if isinstance(speeds, str) or not isinstance(speeds, (list, tuple)):
+            raise ValueError('robustness.initial_speeds_mps must be a list of speeds in m/s, '
+                             f'got {speeds!r}')
+        lo, hi = INITIAL_SPEED_RANGE_MPS
+        values = tuple(check_float('robustness.initial_speeds_mps', v, lo, hi) for v in speeds)
+        if len(values) == 1 or len(set(values)) != len(values):
+            raise ValueError('robustness.initial_speeds_mps needs at least two different '
+                             f'speeds (or none: off), got {list(values)!r}')
+        if len(values) > 10:
+            raise ValueError(f'robustness.initial_speeds_mps holds {len(values)} speeds, '
+                             'at most 10 allowed')
+        object.__setattr__(self, 'initial_speeds_mps', values)
+        check_float('robustness.speed_tolerance', self.speed_tolerance, 0.0, 1.0)
+
+    @property
+    def enabled(self) -> bool:
+        """True when gaits are scored from several starts."""
+        return bool(self.initial_speeds_mps)
+
+
+@dataclass(frozen=True)
 class ExperimentConfig:
     """A whole experiment specification."""
 
@@ -154,6 +188,7 @@ class ExperimentConfig:
     runs: RunsConfig = field(default_factory=RunsConfig)
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
     hypervolume: HypervolumeConfig = field(default_factory=HypervolumeConfig)
+    robustness: RobustnessConfig = field(default_factory=RobustnessConfig)
     aircraft: str | None = None
 
     def __post_init__(self) -> None:
@@ -166,6 +201,7 @@ class ExperimentConfig:
         out = dataclasses.asdict(self)
         out['runs']['experiments'] = list(self.runs.experiments)
         out['algorithm']['seed_experiments'] = list(self.algorithm.seed_experiments)
+        out['robustness']['initial_speeds_mps'] = list(self.robustness.initial_speeds_mps)
         return out
 
     def with_overrides(self, **overrides: Any) -> ExperimentConfig:
@@ -182,6 +218,7 @@ class ExperimentConfig:
 _SECTIONS: dict[str, type] = {
     'algorithm': AlgorithmConfig, 'protocol': EvaluationProtocol, 'runs': RunsConfig,
     'evaluation': EvaluationConfig, 'hypervolume': HypervolumeConfig,
+    'robustness': RobustnessConfig,
 }
 
 

@@ -39,6 +39,7 @@ from flap_optimizer.core.hypervolume import normalized_hypervolume, plot_history
 from flap_optimizer.core.problem import GaitProblem, non_dominated_mask, objectives
 from flap_optimizer.core.progress import Progress, Timing
 from flap_optimizer.core.provenance import provenance
+from flap_optimizer.core.robust import evaluate_robust
 from flap_optimizer.core.seeding import run_seed, seeded_population
 
 LOG = logging.getLogger(__name__)
@@ -189,7 +190,8 @@ class Run:
         pop = algorithm.ask()
         x = np.asarray(pop.get('X'), dtype=np.float64)
         t1 = time.perf_counter()
-        evaluated = self.backend.evaluate(x, self.config.protocol)
+        evaluated = evaluate_robust(self.backend, x, self.config.protocol,
+                                    self.config.robustness)
         t2 = time.perf_counter()
         results = [e.result for e in evaluated]
         f, g = objectives(self.experiment, results)
