@@ -30,6 +30,7 @@ setup(
         'flap.commands': [
             'fly = flap_controller.commands:register_fly',
             'bag-analyze = flap_controller.commands:register_bag_analyze',
+            'memory = flap_controller.memory:register_memory',
         ],
     },
 )
