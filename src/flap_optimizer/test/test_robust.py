@@ -101,3 +101,4 @@ def test_a_robust_run_archives_the_combined_score_of_every_start(tmp_path):
         assert archive['status'][i] == want.status
         differs += abs(single[j].speed_mps - want.speed_mps) > 1e-6
     assert differs > 0  # the score is not the one-start score
+

@@ -67,7 +67,9 @@ class LocalBackend:
             from flap_sim.core.batch import evaluate_batch  # numba: imported on first use
 
             fn = evaluate_batch
-        genes = np.ascontiguousarray(genes, dtype=np.float64).reshape(-1, 8)
+        genes = np.ascontiguousarray(genes, dtype=np.float64)
+        if genes.ndim != 2 or genes.shape[1] != 8:  # never reshaped: (8, 7) is not (7, 8)
+            raise ValueError(f'genes must be an (N, 8) array, got shape {genes.shape}')
         results: Sequence[EvaluationResult] = fn(
             genes, protocol, aircraft=self.aircraft, threads=self.threads)
         if len(results) != genes.shape[0]:
