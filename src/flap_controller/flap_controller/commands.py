@@ -9,6 +9,15 @@ Schedule times are kept in simulation time, not by watching ``/clock``: a lockst
 runs 30-40x real time and this process can lag it by seconds. The sim is told to pause itself at
 the next schedule time (its ``pause_at_s`` parameter); the command is published there, and the
 sim resumes once the controller has taken it (its ``/model_speed`` answer).
+
+``--disturb T:HEADWIND[:UPDRAFT[:KICK]]`` (repeatable, or several items separated by commas)
+disturbs every flight at sim time T s, as the sim's ``disturb`` service does: a step of the
+headwind (m/s, [-10, 10]; adds to the speed through the air) and of the updraft (m/s, [-5, 5]),
+and a kick of the pitch rate (rad/s, [-3, 3], nose up > 0); left out: 0. The sim pauses itself
+at T (on the step nearest it), is disturbed and resumes. A value out of range or a time outside
+[0, duration) is refused before any node starts. Each disturbed flight writes
+``disturbances.json`` beside its bag (asked for, applied at, the sim's answer), and the speed
+table's note names them.
 """
 
 from __future__ import annotations
@@ -45,7 +54,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
 
 
 def _fly(args: argparse.Namespace) -> int:
-    from flap_controller.fly import FlightSpec, run_flights
+    from flap_controller.fly import FlightSpec, parse_disturbances, run_flights
 
     model = Path(args.model).resolve()
     if not model.is_file():
@@ -59,12 +68,13 @@ def _fly(args: argparse.Namespace) -> int:
         raise ValueError('--duration must be > 0 s')
     if args.window <= 0:
         raise ValueError('--window must be > 0 s')
+    disturbances = parse_disturbances(args.disturb or [])
     common = dict(model=model, mode=args.mode, closed_loop=args.closed_loop,
                   initial_speed_mps=args.initial_speed, wall_timeout_s=args.wall_timeout,
                   sim_params=list(args.sim_param or []),
                   controller_params=([f'closed_loop_mode:={args.closed_loop_mode}']
                                      if args.closed_loop else [])
-                  + list(args.controller_param or []))
+                  + list(args.controller_param or []), disturbances=disturbances)
     if args.schedule:
         steps = parse_schedule(args.schedule)
         duration = args.duration or steps[-1][0] + 20.0
@@ -72,7 +82,10 @@ def _fly(args: argparse.Namespace) -> int:
                           schedule=steps, duration_s=duration, domain_id=_domains(1)[0],
                           **common)  # type: ignore[arg-type]
         bag = run_flights([spec], 1)[0]
-        return analyze_schedule(bag, out, args.window, args.band, steps)
+        rc = analyze_schedule(bag, out, args.window, args.band, steps)
+        if spec.note:
+            print(f'note: {spec.note}')
+        return rc
     speeds = parse_speeds(args.speeds)
     duration = args.duration or 60.0
     specs = [FlightSpec(name=f'v{v:g}', out_dir=out / 'flights' / f'v{v:g}',
@@ -148,6 +161,10 @@ def register_fly(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument('--sim-param', action='append', help='extra sim parameter NAME:=VALUE')
     p.add_argument('--controller-param', action='append',
                    help='extra controller parameter NAME:=VALUE')
+    p.add_argument('--disturb', action='append', metavar='T:HEADWIND[:UPDRAFT[:KICK]]',
+                   help='disturb every flight at sim time T s: headwind step m/s [-10, 10], '
+                        'updraft step m/s [-5, 5], pitch-rate kick rad/s [-3, 3] (missing: '
+                        '0); repeatable or comma-separated, e.g. --disturb 8:3:0:0.3')
     p.set_defaults(func=cmd_fly)
 
 

@@ -2,13 +2,16 @@
 
 A ``Flight`` starts the three nodes as separate processes in the flight's own ROS domain and
 drives them from a node of its own (its own rclpy context, so flights run side by side in
-threads), keeping the schedule in simulation time (see ``flap fly --help``). ``run_flights``
-runs several; SIGINT/SIGTERM set a flag (``flap_sim.ros_util.stop_on_signals``) that every
+threads), keeping the schedule in simulation time (see ``flap fly --help``). Disturbances
+(``FlightSpec.disturbances``) are applied the same way: the sim pauses itself at the
+disturbance's time, its ``disturb`` service is called, and it resumes. ``run_flights`` runs
+several; SIGINT/SIGTERM set a flag (``flap_sim.ros_util.stop_on_signals``) that every
 flight's wait loop checks, so each stops its nodes before ``FlightsInterrupted`` is raised.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import threading
 import time
@@ -16,10 +19,10 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import rclpy
-from rcl_interfaces.srv import SetParameters
+from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.client import Client
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -31,7 +34,7 @@ from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 
 from flap_msgs.msg import FlightState
-from flap_msgs.srv import ResetSimulation
+from flap_msgs.srv import Disturb, ResetSimulation
 from flap_sim.orchestrator import (
     NodeProcess,
     prepare_own_environment,
@@ -39,6 +42,9 @@ from flap_sim.orchestrator import (
     wait_until,
 )
 from flap_sim.ros_util import stop_on_signals, until_answered
+
+if TYPE_CHECKING:
+    from flap_controller.core.phugoid_flight import Disturbance
 
 LOG = logging.getLogger(__name__)
 
@@ -51,6 +57,8 @@ ANSWER_TIMEOUT_S = 10.0
 #: Spun after a step so that the messages published meanwhile are delivered, s.
 SETTLE_S = 0.2
 LOG_TAIL_CHARS = 2000
+#: Written beside a disturbed flight's bag: each disturbance asked for and when it was applied.
+DISTURBANCES_FILE = 'disturbances.json'
 
 
 class FlightsInterrupted(Exception):
@@ -74,12 +82,77 @@ class FlightSpec:
     split_period_s: float = 5.0
     sim_params: list[str] = field(default_factory=list)
     controller_params: list[str] = field(default_factory=list)
+    #: applied through the sim's ``disturb`` service at their sim times, in time order
+    disturbances: list[Disturbance] = field(default_factory=list)
     note: str = ''
+
+    def __post_init__(self) -> None:
+        self.disturbances = checked_disturbances(self.disturbances, self.duration_s)
 
     @property
     def bag(self) -> Path:
         """Bag directory of the flight."""
         return self.out_dir / 'bag'
+
+    def add_note(self, text: str) -> None:
+        """Append ``text`` to the flight's note (the speed table's note column)."""
+        self.note = f'{self.note}; {text}' if self.note else text
+
+
+def checked_disturbances(disturbances: Sequence[Disturbance], duration_s: float
+                         ) -> list[Disturbance]:
+    """``disturbances`` in time order, each checked as the sim's ``disturb`` service checks
+    it, and its time within [0, ``duration_s``); ValueError naming the field and the range."""
+    if not disturbances:
+        return []
+    from flap_sim.core.checks import check_float
+    from flap_sim.core.simulator import DISTURBANCE_RANGES  # (imports the engine: only here)
+
+    for d in disturbances:
+        try:  # t_s first: the others' messages say which disturbance
+            check_float('t_s', d.t_s, 0.0, duration_s, open_hi=True)
+        except ValueError as err:
+            raise ValueError(f'disturbance {err} s (the flight lasts {duration_s:g} s)'
+                             ) from None
+        for name, (lo, hi) in DISTURBANCE_RANGES.items():
+            try:
+                check_float(name, getattr(d, name), lo, hi)
+            except ValueError as err:
+                raise ValueError(f'disturbance at t_s={d.t_s:g}: {err}') from None
+    return sorted(disturbances, key=lambda d: d.t_s)
+
+
+def parse_disturbances(texts: Sequence[str]) -> list[Disturbance]:
+    """``T:HEADWIND[:UPDRAFT[:KICK]]`` items (comma-separated, in one or several texts) as
+    disturbances: sim time s, headwind m/s, updraft m/s, pitch-rate kick rad/s (missing: 0).
+    ValueError naming the item; the ranges are checked by ``FlightSpec``."""
+    from flap_controller.core.phugoid_flight import Disturbance
+
+    out: list[Disturbance] = []
+    for text in texts:
+        for item in text.split(','):
+            if not item.strip():
+                continue
+            parts = item.strip().split(':')
+            try:
+                if not 2 <= len(parts) <= 4:
+                    raise ValueError
+                values = [float(v) for v in parts]
+            except ValueError:
+                raise ValueError(f'--disturb item {item.strip()!r} must be '
+                                 'T:HEADWIND[:UPDRAFT[:KICK]] (numbers: s, m/s, m/s, rad/s)'
+                                 ) from None
+            values += [0.0] * (4 - len(values))
+            out.append(Disturbance(*values))
+    return out
+
+
+def describe(d: Disturbance) -> str:
+    """One disturbance in words, e.g. ``t=8 s: headwind 3 m/s, pitch-rate kick 0.3 rad/s``."""
+    parts = [f'{what} {v:g} {unit}' for what, v, unit in (
+        ('headwind', d.headwind_mps, 'm/s'), ('updraft', d.updraft_mps, 'm/s'),
+        ('pitch-rate kick', d.pitch_rate_kick_radps, 'rad/s')) if v != 0.0]
+    return f't={d.t_s:g} s: ' + (', '.join(parts) or 'nothing')
 
 
 def node_params(pairs: Sequence[str]) -> list[str]:
@@ -127,6 +200,9 @@ class Flight:
         self.answers = 0  # /model_speed messages: the controller answers each desired speed
         self.chunks = 0  # /joint_command messages seen
         self.chunk_t_s = -1.0  # latest chunk start (the controller's time)
+        self.dt_s = 0.0  # the sim's step, asked once it is up
+        self.pending = list(spec.disturbances)  # not applied yet, in time order
+        self.applied: list[tuple[float, str]] = []  # sim time and answer of those applied
 
     # --- this process's node ----------------------------------------------------------------
 
@@ -146,6 +222,8 @@ class Flight:
         self.reset_client = node.create_client(ResetSimulation, '/reset')
         self.pause_client = node.create_client(SetBool, '/pause')
         self.params_client = node.create_client(SetParameters, '/sim/set_parameters')
+        self.disturb_client = node.create_client(Disturb, '/disturb')
+        self.get_params_client = node.create_client(GetParameters, '/sim/get_parameters')
 
     def _close(self) -> None:
         for p in (self.controller, self.sim, self.recorder):
@@ -208,10 +286,65 @@ class Flight:
         self._call(self.pause_client, SetBool.Request(data=paused),
                    'pause' if paused else 'resume')
 
+    def _sim_step(self) -> float:
+        """The sim's ``dt_s`` (read-only: asked once)."""
+        client = self.get_params_client
+        try:
+            response = until_answered(
+                lambda: client.call_async(GetParameters.Request(names=['dt_s'])),
+                self.spin_until, 'sim get dt_s', timeout_s=START_TIMEOUT_S, attempt_s=5.0,
+                forget=client.remove_pending_request)
+        except TimeoutError as err:
+            raise RuntimeError(str(err)) from None
+        dt_s = float(response.values[0].double_value) if response.values else 0.0
+        if not dt_s > 0.0:
+            raise RuntimeError(f'sim get dt_s: {response.values!r} is not a step > 0 s')
+        return dt_s
+
+    def _on_grid(self, t_s: float) -> float:
+        """The step ``pause_at_s`` = ``t_s`` pauses the sim at (it rounds to the nearest one):
+        schedule steps, disturbances and the end are waited for there, so a time between two
+        steps is neither missed nor waited for past the step the sim stopped at."""
+        return round(t_s / self.dt_s) * self.dt_s
+
     def _pause_at(self, t_s: float) -> None:
         param = Parameter('pause_at_s', Parameter.Type.DOUBLE, float(t_s)).to_parameter_msg()
         self._call(self.params_client, SetParameters.Request(parameters=[param]),
                    f'pause_at_s {t_s:g}')
+
+    def _disturb_due(self) -> None:
+        """Apply the disturbances due by now (the sim is paused at their time). Sent once: a
+        disturbance is not idempotent, and by now the sim has answered this node's requests
+        for seconds."""
+        while self.pending and self._on_grid(self.pending[0].t_s) <= self.t_sim_s + 1e-6:
+            d = self.pending.pop(0)
+            future = self.disturb_client.call_async(Disturb.Request(
+                headwind_mps=float(d.headwind_mps), updraft_mps=float(d.updraft_mps),
+                pitch_rate_kick_radps=float(d.pitch_rate_kick_radps)))
+            if not self.spin_until(future.done, START_TIMEOUT_S):
+                self.disturb_client.remove_pending_request(future)
+                raise RuntimeError(f'sim disturb ({describe(d)}): no answer in '
+                                   f'{START_TIMEOUT_S:g} s')
+            response = future.result()
+            if not response.success:
+                raise RuntimeError(f'sim disturb ({describe(d)}) failed: {response.message}')
+            self.applied.append((float(response.sim_time), str(response.message)))
+            LOG.info('flight %s: disturbance %s', self.spec.name, response.message)
+
+    def _write_disturbances(self) -> None:
+        """The flight's disturbances beside its bag (``DISTURBANCES_FILE``) and in its note."""
+        if not self.spec.disturbances:
+            return
+        rows = []
+        for i, d in enumerate(self.spec.disturbances):  # those applied come first
+            at, message = self.applied[i] if i < len(self.applied) else (None, 'not reached')
+            rows.append({'t_s': d.t_s, 'headwind_mps': d.headwind_mps,
+                         'updraft_mps': d.updraft_mps,
+                         'pitch_rate_kick_radps': d.pitch_rate_kick_radps,
+                         'applied_at_s': at, 'message': message})
+            self.spec.add_note(f'disturbed {describe(d)}' if at is not None
+                               else f'disturbance {describe(d)} not reached')
+        (self.spec.out_dir / DISTURBANCES_FILE).write_text(json.dumps(rows, indent=2) + '\n')
 
     def _publish_desired(self, speed_mps: float) -> None:
         self.desired_pub.publish(Float64(data=float(speed_mps)))
@@ -232,6 +365,7 @@ class Flight:
             self._finish()
         finally:
             self._close()
+            self._write_disturbances()
         if not wait_until(lambda: (self.spec.bag / 'metadata.yaml').exists(), 5.0):
             raise RuntimeError(f'no bag written at {self.spec.bag}')
         return self.spec.bag
@@ -241,7 +375,8 @@ class Flight:
         initial speed (a realtime/fast sim runs uncommanded until paused)."""
         sim = self.sim
         sim.start()
-        clients = (self.reset_client, self.pause_client, self.params_client)
+        clients = (self.reset_client, self.pause_client, self.params_client,
+                   self.disturb_client, self.get_params_client)
         if not self.spin_until(lambda: all(c.service_is_ready() for c in clients)
                                or not sim.running(), START_TIMEOUT_S) or not sim.running():
             raise RuntimeError(f'sim did not start:\n{sim.log_text()[-LOG_TAIL_CHARS:]}')
@@ -251,6 +386,7 @@ class Flight:
         self._call(self.reset_client,
                    ResetSimulation.Request(initial_speed=float(self.spec.initial_speed_mps)),
                    'reset')
+        self.dt_s = self._sim_step()
 
     def _start_recorder(self) -> None:
         """The recorder, subscribed to the sim's topics before anything moves."""
@@ -279,10 +415,12 @@ class Flight:
 
     def _first_command(self, steps: list[tuple[float, float]]) -> list[float]:
         """Publish the first command to the paused sim, resume after the controller's first
-        chunk; return the times where the sim pauses itself (each later step, then the end)."""
+        chunk (and the disturbances at t = 0); return the times where the sim pauses itself
+        (each later step and disturbance, then the end)."""
         self.t_sim_s = 0.0
-        duration_s = self.spec.duration_s
-        stops = sorted({t for t, _ in steps[1:] if 0.0 < t < duration_s} | {duration_s})
+        end_s = self._on_grid(self.spec.duration_s)
+        times = [t for t, _ in steps[1:]] + [d.t_s for d in self.pending]
+        stops = sorted({t for t in map(self._on_grid, times) if 0.0 < t < end_s} | {end_s})
         self._pause_at(stops[0])
         self.node.create_subscription(JointTrajectory, '/joint_command', self._on_chunk, 10)
         # the first command reaches the paused simulator at t = 0, so the chunk it triggers
@@ -293,22 +431,25 @@ class Flight:
             raise RuntimeError(f'no joint_command from the controller:\n'
                                f'{self.controller.log_text()[-LOG_TAIL_CHARS:]}')
         self.spin_until(lambda: False, SETTLE_S)  # delivered to the sim too
+        self._disturb_due()
         self._pause(False)
         return stops
 
     def _fly(self, steps: list[tuple[float, float]], stops: list[float]) -> None:
-        """Until the end: at each pause, the commands due, then on to the next pause."""
+        """Until the end: at each pause, the disturbances and commands due, then on to the
+        next pause."""
         spec = self.spec
         deadline = time.monotonic() + spec.wall_timeout_s
-        while self.t_sim_s < spec.duration_s - 1e-6:
+        while self.t_sim_s < self._on_grid(spec.duration_s) - 1e-6:
             self._check_stop()
             self.executor.spin_once(timeout_sec=0.05)
             if self.invalid_reason:
                 LOG.warning('flight %s: %s (stopped)', spec.name, self.invalid_reason)
-                spec.note = self.invalid_reason
+                spec.add_note(self.invalid_reason)
                 break
             if stops and self.t_sim_s >= stops[0] - 1e-6:  # paused there: command, go on
                 stops.pop(0)
+                self._disturb_due()
                 self._command_due(steps)
                 if stops:
                     self._pause_at(stops[0])
@@ -325,7 +466,7 @@ class Flight:
     def _command_due(self, steps: list[tuple[float, float]]) -> None:
         """Publish the commands due by now and wait for the controller's answers."""
         before, sent = self.answers, 0
-        while steps and steps[0][0] <= self.t_sim_s + 1e-6:
+        while steps and self._on_grid(steps[0][0]) <= self.t_sim_s + 1e-6:
             self._publish_desired(steps.pop(0)[1])
             sent += 1
         if sent and not self.spin_until(lambda: self.answers >= before + sent,

@@ -1,6 +1,8 @@
-"""``flap fly``'s flight runner without DDS: its environment, its interruption, its errors."""
+"""``flap fly``'s flight runner without DDS: its environment, its interruption, its errors,
+its disturbances' parsing and checks."""
 
 import os
+import re
 import signal
 import threading
 import time
@@ -9,7 +11,14 @@ import pytest
 
 pytest.importorskip('flap_msgs')
 
-from flap_controller.fly import FlightsInterrupted, FlightSpec, run_flights  # noqa: E402
+from flap_controller import fly  # noqa: E402
+from flap_controller.fly import (  # noqa: E402
+    FlightsInterrupted,
+    FlightSpec,
+    describe,
+    parse_disturbances,
+    run_flights,
+)
 from flap_sim.orchestrator import prepare_own_environment  # noqa: E402
 
 RANGE = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
@@ -89,3 +98,69 @@ def test_a_failed_flight_is_raised_after_the_flights_beside_it_end(tmp_path):
     with pytest.raises(RuntimeError, match='sim did not start'):
         run_flights(specs(tmp_path, 3), 2, fly)
     assert 'f1' in ended and sorted(ended) == sorted(set(started) - {'f0'})  # none left running
+
+
+def _disturbed(tmp_path, texts, duration_s=26.0):
+    return FlightSpec(name='d', out_dir=tmp_path / 'd', model=tmp_path / 'model.yaml',
+                      schedule=[(0.0, 13.0)], duration_s=duration_s,
+                      disturbances=parse_disturbances(texts))
+
+
+def test_disturbances_parse_in_time_order_with_the_missing_values_zero(tmp_path):
+    spec = _disturbed(tmp_path, ['12:-2,', '8:3:0:0.3', '0:0:1.5'])
+    assert [(d.t_s, d.headwind_mps, d.updraft_mps, d.pitch_rate_kick_radps)
+            for d in spec.disturbances] == [(0.0, 0.0, 1.5, 0.0), (8.0, 3.0, 0.0, 0.3),
+                                            (12.0, -2.0, 0.0, 0.0)]
+    assert [describe(d) for d in spec.disturbances] == [
+        't=0 s: updraft 1.5 m/s', 't=8 s: headwind 3 m/s, pitch-rate kick 0.3 rad/s',
+        't=12 s: headwind -2 m/s']
+    assert _disturbed(tmp_path, []).disturbances == []
+    for text in ('8', '8:x', '1:2:3:4:5', '8:3;9:1'):
+        with pytest.raises(ValueError, match=r'T:HEADWIND\[:UPDRAFT\[:KICK\]\]'):
+            parse_disturbances([text])
+
+
+@pytest.mark.parametrize('text, message', [
+    ('26:1', 't_s=26.0 outside the allowed range [0, 26) s (the flight lasts 26 s)'),
+    ('-0.5:1', 't_s=-0.5 outside the allowed range [0, 26)'),
+    ('nan:1', 't_s=nan must be a finite number in [0, 26)'),
+    ('8:10.5', 'at t_s=8: headwind_mps=10.5 outside the allowed range [-10, 10]'),
+    ('8:0:-5.5', 'at t_s=8: updraft_mps=-5.5 outside the allowed range [-5, 5]'),
+    ('8:0:0:inf', 'at t_s=8: pitch_rate_kick_radps=inf must be a finite number in [-3, 3]'),
+    ('8:-inf', 'headwind_mps=-inf must be a finite number in [-10, 10]'),
+])
+def test_a_bad_disturbance_is_refused_naming_the_field_and_the_range(tmp_path, text, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        _disturbed(tmp_path, ['4:1', text])
+
+
+def test_flap_fly_refuses_a_bad_disturbance_before_any_node_starts(tmp_path, monkeypatch,
+                                                                  capsys):
+    from flap_controller.core.gait_model import GaitModel, ParameterModel
+    from flap_controller.core.gait_model_file import save_gait_model
+    from flap_pipeline.cli import main as flap_main
+
+    genes = {'dihedral_amplitude_rad': 0.22, 'period_s': 0.26, 'inner_twist_offset_rad': 0.0,
+             'inner_twist_amplitude_rad': 0.0, 'inner_twist_phase': 0.7,
+             'outer_twist_offset_rad': 0.0, 'outer_twist_amplitude_rad': 0.13,
+             'outer_twist_phase': 0.38}
+    units = {'period_s': 's', 'inner_twist_phase': '1', 'outer_twist_phase': '1'}
+    model = tmp_path / 'model.yaml'
+    save_gait_model(GaitModel((11.0, 15.0), {n: ParameterModel(0, (v,), units.get(n, 'rad'))
+                                             for n, v in genes.items()}), model)
+
+    def no_flights(*args, **kwargs):
+        raise AssertionError('nodes started')
+
+    monkeypatch.setattr(fly, 'run_flights', no_flights)
+    base = ['fly', '--model', str(model), '--out', str(tmp_path / 'out')]
+    for extra, message in (
+            (['--speeds', '13', '--duration', '26', '--disturb', '8:3', '--disturb', '26:1'],
+             't_s=26.0 outside the allowed range [0, 26)'),
+            (['--schedule', '0:11,5:13', '--disturb', '8:3:0:0.3,25:1'],  # lasts 5 + 20 s
+             't_s=25.0 outside the allowed range [0, 25)'),
+            (['--speeds', '13', '--disturb', '8:0:6'],
+             'updraft_mps=6.0 outside the allowed range [-5, 5]'),
+            (['--speeds', '13', '--disturb', '8:three'], "--disturb item '8:three'")):
+        assert flap_main(base + extra) == 2, extra
+        assert message in capsys.readouterr().err, extra
