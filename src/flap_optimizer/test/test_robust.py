@@ -9,7 +9,7 @@ from flap_optimizer.core.archive import read_csv_columns
 from flap_optimizer.core.backend import LocalBackend
 from flap_optimizer.core.config import RobustnessConfig, config_from_mapping
 from flap_optimizer.core.experiment import run_all
-from flap_optimizer.core.robust import combine
+from flap_optimizer.core.robust import combine, start_protocol
 from flap_sim.core.batch import evaluate_batch
 from flap_sim.core.kinematics import GENE_NAMES
 from flap_sim.core.protocol import EvaluationResult
@@ -102,3 +102,14 @@ def test_a_robust_run_archives_the_combined_score_of_every_start(tmp_path):
         differs += abs(single[j].speed_mps - want.speed_mps) > 1e-6
     assert differs > 0  # the score is not the one-start score
 
+
+
+def test_the_other_starts_may_have_a_wider_band():
+    cfg = config_from_mapping({'robustness': {'initial_speeds_mps': [8, 11],
+                                              'altitude_band_m': 5}})
+    own = start_protocol(cfg.protocol, cfg.robustness, 11.0)
+    other = start_protocol(cfg.protocol, cfg.robustness, 8.0)
+    assert own == cfg.protocol and own.altitude_band_m == 1.0
+    assert other.altitude_band_m == 5.0 and other.initial_speed_mps == 8.0
+    off = dataclasses.replace(cfg.robustness, altitude_band_m=0.0)
+    assert start_protocol(cfg.protocol, off, 8.0).altitude_band_m == 1.0

@@ -8,7 +8,7 @@ A spec file has up to seven sections, every key optional, unknown keys rejected:
     runs:        {experiments: [max_speed, min_speed], runs, master_seed}
     evaluation:  {backend: ros|local, instances, threads, chunk_size, goal_timeout_s, retries}
     hypervolume: {speed_min_mps, speed_max_mps, power_ref_w}
-    robustness:  {initial_speeds_mps: [], speed_tolerance}   (gaits scored from several starts)
+    robustness:  {initial_speeds_mps: [], speed_tolerance, altitude_band_m}  (several starts)
     aircraft:    path of an aircraft YAML, or null for the built-in aircraft
 """
 
@@ -151,10 +151,13 @@ class RobustnessConfig:
     """Gaits robust to their start (issue 14, the paper's second proposal): with
     ``initial_speeds_mps`` set, every gait is flown from each of these initial speeds (instead of
     the protocol's one) and scored by ``core.robust.combine``: level only if level from every
-    start and its mean speeds agree within ``speed_tolerance`` (relative). Empty: off."""
+    start and its mean speeds agree within ``speed_tolerance`` (relative); ``altitude_band_m``
+    (when > 0) is the band of the starts other than the protocol's own. Empty: off."""
 
     initial_speeds_mps: tuple[float, ...] = ()
     speed_tolerance: float = 0.03
+    #: altitude band of the starts other than the protocol's own (0: the protocol's band)
+    altitude_band_m: float = 0.0
 
     def __post_init__(self) -> None:
         """Validate; errors name the field and its allowed range."""
@@ -172,6 +175,7 @@ class RobustnessConfig:
                              'at most 10 allowed')
         object.__setattr__(self, 'initial_speeds_mps', values)
         check_float('robustness.speed_tolerance', self.speed_tolerance, 0.0, 1.0)
+        check_float('robustness.altitude_band_m', self.altitude_band_m, 0.0, 1000.0)
 
     @property
     def enabled(self) -> bool:

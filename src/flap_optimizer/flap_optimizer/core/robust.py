@@ -10,7 +10,10 @@ The rule (written down in docs/design.md, "Gaits robust to their start"):
 
 * level (``ok``) only if every start is level and the starts' mean speeds agree within
   ``speed_tolerance`` of their mean: the innovized model then maps a desired speed to a gait
-  that flies it whatever the speed it is switched in at;
+  that flies it whatever the speed it is switched in at. The starts other than the protocol's
+  own may be given a wider altitude band (``altitude_band_m``): from a start 3 m/s off, the
+  phugoid (about 50 s to decay) is still swinging in the window, and with the protocol's 1 m
+  band no gait of a demo-sized search was level from 8, 11 and 16 m/s (docs/results.md);
 * objectives: the mean speed and the highest power over the starts (the gait must be paid for
   from its worst start);
 * violation (the constraint that ranks infeasible gaits): the sum of the starts' graded
@@ -81,14 +84,23 @@ def combine(results: Sequence[EvaluationResult], starts_mps: Sequence[float],
     return out
 
 
+def start_protocol(protocol: EvaluationProtocol, settings: RobustnessConfig,
+                   initial_speed_mps: float) -> EvaluationProtocol:
+    """The protocol of one start: its initial speed, and ``settings.altitude_band_m`` (when
+    set) unless it is the protocol's own start."""
+    out = dataclasses.replace(protocol, initial_speed_mps=initial_speed_mps)
+    if settings.altitude_band_m > 0.0 and initial_speed_mps != protocol.initial_speed_mps:
+        out = dataclasses.replace(out, altitude_band_m=settings.altitude_band_m)
+    return out
+
+
 def evaluate_robust(backend: Backend, genes: np.ndarray, protocol: EvaluationProtocol,
                     settings: RobustnessConfig) -> list[Evaluated]:
     """Evaluate ``genes`` as the run loop does; from each of ``settings``' starts when enabled."""
     if not settings.enabled:
         return backend.evaluate(genes, protocol)
     starts = settings.initial_speeds_mps
-    flights = [backend.evaluate(genes, dataclasses.replace(protocol, initial_speed_mps=v))
-               for v in starts]
+    flights = [backend.evaluate(genes, start_protocol(protocol, settings, v)) for v in starts]
     for v, batch in zip(starts, flights, strict=True):
         if len(batch) != genes.shape[0]:
             raise RuntimeError(f'backend {backend.name} returned {len(batch)} results for '
