@@ -4,7 +4,7 @@
 # level gait is found, innovization (branches found and fitted by the analysis itself), the
 # single-objective baseline and an independent check of the front, constant-speed and
 # in-flight-change flights through the controller and simulator nodes (recorded to bags), open
-# and closed loop, then REPORT.md.
+# and closed loop, the memory effect (constant speed from three starts, in process), then REPORT.md.
 #   scripts/demo.sh            demo scale   -> results/demo
 #   scripts/demo.sh --paper    the paper's full protocol -> results/paper (resumable: run again)
 # A stage is skipped when its output is up to date (its stamp matches the hash of its inputs).
@@ -132,6 +132,15 @@ run_stage "$OUT/transitions" "$(stamp "$OUT/calibration/.stamp" <(echo "$SCHEDUL
 run_stage "$OUT/transitions_closed" "$(stamp "$OUT/calibration/.stamp" <(echo "$SCHEDULE closed"))" \
   "in-flight speed changes $SCHEDULE, closed loop" \
   $FLAP fly --model "$CALIBRATED" --schedule "$SCHEDULE" --closed-loop --out "$OUT/transitions_closed"
+
+# 5b. the memory effect: constant speed at 10-20 m/s from level starts at 8, 11 and 16 m/s, in
+#     process (batch engine open loop, the phugoid loop on the step simulator closed loop)
+run_stage "$OUT/memory" "$(stamp "$OUT/calibration/.stamp" <(echo memory))" \
+  "memory effect: constant speed from 8, 11 and 16 m/s starts, open loop" \
+  $FLAP memory --model "$CALIBRATED" --out "$OUT/memory"
+run_stage "$OUT/memory_closed" "$(stamp "$OUT/calibration/.stamp" <(echo memory closed))" \
+  "memory effect: the same, closed loop" \
+  $FLAP memory --model "$CALIBRATED" --closed-loop --jobs 2 --out "$OUT/memory_closed"
 
 # 6. report
 stage "report"
