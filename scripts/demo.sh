@@ -14,7 +14,7 @@ MODE=demo
 [ "${1:-}" = "--paper" ] && MODE=paper
 OUT=${FLAP_OUT:-results/$MODE}
 CONFIG=src/flap_optimizer/config/$MODE.yaml
-FLAP=.venv/bin/flap
+FLAP=${FLAP:-.venv/bin/flap}  # overridable for tests/test_demo_script.py
 export ROS_AUTOMATIC_DISCOVERY_RANGE=${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
 export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(( (RANDOM % 101) + 1 ))}
 export ROS_LOG_DIR=${ROS_LOG_DIR:-$PWD/build/ros_log}
@@ -60,9 +60,16 @@ if [ "$MODE" = demo ]; then
   SEEDING=(--seed-gaits "$OUT/families/families.csv" --seed-experiments min_speed)
 fi
 
-# 1. optimization: resumable; `flap resume` continues an interrupted run directory
+# 1. optimization: resumable; `flap resume` continues an interrupted run directory. The paper
+#    mode's six runs are published (compact: fronts, hypervolume, run.json, evaluation counts)
+#    in docs/results/paper, which the later stages read, so a clone without results/ (results/
+#    is not kept in git) runs them from the published runs
+PUBLISHED=${FLAP_PUBLISHED:-docs/results/paper}
 s=$(stamp "$CONFIG" "$OUT/families/.stamp")
-if fresh "$OUT/optimize" "$s"; then
+if [ "$MODE" = paper ] && [ ! -d "$OUT/optimize" ] && \
+   [ "$(find "$PUBLISHED" -mindepth 3 -maxdepth 3 -name evaluations.json 2>/dev/null | wc -l)" -ge 6 ]; then
+  stage "optimization: the six runs published in $PUBLISHED (no $OUT/optimize here)"
+elif fresh "$OUT/optimize" "$s"; then
   stage "optimization up to date ($OUT/optimize)"
 else
   stage "optimization: NSGA-II, both experiments, ros backend ($CONFIG)"
@@ -74,6 +81,12 @@ else
   fi
   mark "$OUT/optimize" "$s"
 fi
+RUNS=$OUT/optimize
+if [ "$MODE" = paper ]; then
+  if [ -d "$OUT/optimize" ]; then $FLAP publish "$OUT/optimize" --to "$PUBLISHED"; fi
+  RUNS=$PUBLISHED
+fi
+RUNS_STAMP=$(stamp "$RUNS"/*/run*/front.csv "$RUNS"/*/run*/run.json)
 
 MODEL=$OUT/analysis/model.yaml
 
@@ -82,16 +95,16 @@ MODEL=$OUT/analysis/model.yaml
 #    branch's gaits, until a target has no level gait even after three halvings of the step (the
 #    airspeed guards, 3 and 40 m/s, bound the walk), or its gait lies inside the U (another
 #    family flies that speed cheaper)
-run_stage "$OUT/extend" "$(stamp "$OUT/optimize/.stamp")" \
+run_stage "$OUT/extend" "$RUNS_STAMP" \
   "continuation: both ends of the front walked until no level gait is found" \
-  $FLAP extend "$OUT/optimize" --branch-ends --low 3 --high 40 --step 0.5 --refine 3 --evaluations 960 \
+  $FLAP extend "$RUNS" --branch-ends --low 3 --high 40 --step 0.5 --refine 3 --evaluations 960 \
     --population 48 --seed "$SEED" --out "$OUT/extend"
 
 # 3. innovization: merged front, branches (gait families) found and fitted, model.yaml (one fit,
 #    or one per branch where the flight check shows one fit does not fly them all)
 run_stage "$OUT/analysis" "$(stamp "$OUT/extend/.stamp")" \
   "analysis: merged front, branches, parameter models, model.yaml" \
-  $FLAP analyze "$OUT/optimize" "$OUT/extend" --out "$OUT/analysis"
+  $FLAP analyze "$RUNS" "$OUT/extend" --out "$OUT/analysis"
 
 # 3b. the paper's single-objective baseline at fixed speeds: the evaluations NSGA-II spent, shared
 #     by the targets
@@ -144,5 +157,9 @@ run_stage "$OUT/memory_closed" "$(stamp "$OUT/calibration/.stamp" <(echo memory 
 
 # 6. report
 stage "report"
+echo "{\"wall_s\": $(( $(date +%s) - start ))}" > "$OUT/wall.json"
 $FLAP report "$OUT"
+if [ "$MODE" = paper ]; then
+  $FLAP report "$OUT" --published "$PUBLISHED" --demo results/demo --out "$PUBLISHED/REPORT.md"
+fi
 printf '\n%s pipeline finished in %ds: %s/REPORT.md\n' "$MODE" "$(( $(date +%s) - start ))" "$OUT"

@@ -25,6 +25,7 @@ setup(
         ],
         'flap.commands': [
             'report = flap_pipeline.report:register_report',
+            'publish = flap_pipeline.publish:register_publish',
         ],
     },
 )

@@ -8,17 +8,27 @@ It reads only files the earlier stages wrote (no ROS): ``optimize/`` (run direct
 with the uncalibrated model); the search stages' sections (gait families, continuation,
 branches, front check, closed loop) are in ``report_search``. A stage that is missing is named
 in the report rather than silently skipped.
+
+With ``--published DIR`` (``flap publish``'s copy of the paper-scale runs) the report adds
+section 5 (``report_paper``): evaluation counts, run-to-run spread, hypervolume of every run and
+the paper's protocol beside the demo pipeline (``--demo``) and the paper's figures; section 1
+then lists the published runs when ``optimize/`` has none. A figure outside the report's own
+folder is copied into ``<folder>/figures/`` and linked there, so a report written into the
+repository (``docs/results/paper/REPORT.md``) does not link into the ignored ``results/``.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import math
 import os
+import re
+import shutil
 from pathlib import Path
 
-from flap_pipeline import report_flight, report_search
-from flap_pipeline.readers import fmt, image, read_csv, read_json
+from flap_pipeline import report_flight, report_paper, report_search
+from flap_pipeline.readers import fmt, image, number, read_csv, read_json
 
 LOG = logging.getLogger(__name__)
 
@@ -47,10 +57,24 @@ def _include(lines: list[str], path: Path) -> None:
         lines.append('')
 
 
-def _optimization_section(lines: list[str], out: Path, root: Path) -> int:
+def _evaluations(run: Path, meta: dict[str, object]) -> int:
+    """Archive rows; for a published run (no archive), its evaluations.json or run.json."""
+    if (run / 'archive.csv').is_file():
+        return _count_rows(run / 'archive.csv')
+    counted = (read_json(run / 'evaluations.json') or {}).get('evaluations_total')
+    value = number(counted if counted is not None else meta.get('evaluations'))
+    return int(value) if math.isfinite(value) else 0
+
+
+def _optimization_section(lines: list[str], out: Path, root: Path,
+                          published: Path | None = None) -> int:
     runs = sorted(p.parent for p in (root / 'optimize').rglob('run.json'))
     lines.append('## 1. Optimization (NSGA-II)')
     lines.append('')
+    if not runs and published is not None and published.is_dir():
+        runs = sorted(p.parent for p in published.rglob('run.json'))
+        if runs:
+            lines += [f'The runs published in `{published}` (`optimize/` holds none here).', '']
     if not runs:
         lines.append('*No optimization runs found under `optimize/`.*')
         lines.append('')
@@ -61,7 +85,7 @@ def _optimization_section(lines: list[str], out: Path, root: Path) -> int:
     total = 0
     for run in runs:
         meta = read_json(run / 'run.json') or {}
-        n = _count_rows(run / 'archive.csv')
+        n = _evaluations(run, meta)
         total += n
         timing = meta.get('timing', {}) if isinstance(meta.get('timing'), dict) else {}
         cfg = meta.get('config', {}) if isinstance(meta.get('config'), dict) else {}
@@ -193,8 +217,35 @@ def _flight_section(lines: list[str], out: Path, root: Path) -> None:
         _include(lines, md)
 
 
-def write_report(root: Path, out: Path | None = None) -> Path:
-    """Write ``REPORT.md`` for the pipeline output directory ``root``; return its path."""
+_FIGURE = re.compile(r'^!\[(?P<caption>[^\]]*)\]\((?P<link>[^)]+)\)$')
+
+
+def _own_figures(lines: list[str], out: Path, root: Path) -> None:
+    """Copy each embedded figure outside the report's folder into its ``figures/``; relink."""
+    folder = out.parent.resolve()
+    for i, line in enumerate(lines):
+        match = _FIGURE.match(line)
+        if not match:
+            continue
+        source = (out.parent / match['link']).resolve()
+        if source.is_relative_to(folder) or not source.is_file():
+            continue
+        name = '_'.join(part if part != '..' else 'up'
+                        for part in Path(os.path.relpath(source, root.resolve())).parts)
+        dest = folder / 'figures' / name
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        if not dest.is_file() or dest.read_bytes() != source.read_bytes():
+            shutil.copyfile(source, dest)
+        lines[i] = f"![{match['caption']}](figures/{name})"
+
+
+def write_report(root: Path, out: Path | None = None, published: Path | None = None,
+                 demo: Path | None = None) -> Path:
+    """Write ``REPORT.md`` for the pipeline output directory ``root``; return its path.
+
+    ``published``: a ``flap publish`` directory, which adds section 5 (``report_paper``) with
+    ``demo`` (a ``make demo`` output directory, may be missing) beside it.
+    """
     root = Path(root)
     if not root.is_dir():
         raise ValueError(f'results directory {root} does not exist')
@@ -209,10 +260,14 @@ def write_report(root: Path, out: Path | None = None) -> Path:
     if config:
         lines.append('Pipeline settings: ' + ', '.join(f'`{k}={v}`' for k, v in config.items()))
         lines.append('')
-    _optimization_section(lines, out, root)
+    _optimization_section(lines, out, root, published)
     _analysis_section(lines, out, root)
     _flight_section(lines, out, root)
     report_flight.flight_sections(lines, out, root)
+    if published is not None:
+        report_paper.paper_scale_section(lines, out, root, Path(published),
+                                         Path(demo) if demo is not None else None)
+    _own_figures(lines, out, root)
     tmp = out.with_suffix('.md.tmp')
     tmp.write_text('\n'.join(lines) + '\n')
     os.replace(tmp, out)
@@ -221,8 +276,18 @@ def write_report(root: Path, out: Path | None = None) -> Path:
 
 
 def register_report(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    """Add ``flap report RESULTS_DIR [--out FILE]``."""
+    """Add ``flap report RESULTS_DIR [--out FILE] [--published DIR [--demo DIR]]``."""
     p = sub.add_parser('report', help='write REPORT.md for a pipeline results directory')
     p.add_argument('results', type=Path, help='directory with optimize/, analysis/, fly/ ...')
-    p.add_argument('--out', type=Path, default=None, help='default: RESULTS/REPORT.md')
-    p.set_defaults(func=lambda args: (print(write_report(args.results, args.out)), 0)[1])
+    p.add_argument('--out', type=Path, default=None,
+                   help='default: RESULTS/REPORT.md; figures outside its folder are copied '
+                   'into its figures/')
+    p.add_argument('--published', type=Path, default=None, metavar='DIR',
+                   help="flap publish's directory of the paper-scale runs (e.g. "
+                   'docs/results/paper): adds their counts, spread, hypervolume and the '
+                   'comparison with the demo pipeline')
+    p.add_argument('--demo', type=Path, default=Path('results/demo'), metavar='DIR',
+                   help='with --published: the demo pipeline directory set beside it '
+                   '(default results/demo; missing: shown as not run)')
+    p.set_defaults(func=lambda args: (print(write_report(
+        args.results, args.out, args.published, args.demo)), 0)[1])
