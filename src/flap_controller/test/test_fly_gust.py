@@ -12,7 +12,6 @@ knocks the closed loop out of the band before the recovery.
 
 import json
 import random
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -33,17 +32,6 @@ BAND = 0.05  # back within +-5 % of the desired speed ...
 RECOVERY_S = 10.0  # ... this long after the gust
 
 
-def demo_like_model(path: Path) -> Path:
-    """``test_phugoid``'s model (linear through the demo's calibrated 11 and 15 m/s gaits)."""
-    sys.path.insert(0, str(Path(__file__).parent))
-    try:
-        from test_phugoid import _demo_like_model
-    finally:
-        sys.path.pop(0)
-    save_gait_model(_demo_like_model(), path)
-    return path
-
-
 def states_at(bag: Path, t_s: float) -> list[tuple[float, float]]:
     """(vx, pitch rate) of every /flight_state sample stamped ``t_s``: the sim publishes where
     it pauses itself and again once disturbed."""
@@ -52,8 +40,10 @@ def states_at(bag: Path, t_s: float) -> list[tuple[float, float]]:
             and abs(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec - t_s) < 1e-6]
 
 
-def test_closed_loop_recovers_from_a_gust_through_the_nodes_open_loop_does_not(tmp_path):
-    model = demo_like_model(tmp_path / 'model.yaml')
+def test_closed_loop_recovers_from_a_gust_through_the_nodes_open_loop_does_not(
+        tmp_path, demo_model):
+    model = tmp_path / 'model.yaml'  # the model of test_phugoid's in-process gust test
+    save_gait_model(demo_model, model)
     domain = random.SystemRandom().randint(1, 100)
     specs = [FlightSpec(name=name, out_dir=tmp_path / name, model=model,
                         schedule=[(0.0, SPEED_MPS)], duration_s=DURATION_S,

@@ -5,7 +5,6 @@ import dataclasses
 import numpy as np
 import pytest
 
-from flap_controller.core.gait_model import GaitModel, ParameterModel
 from flap_controller.core.gait_model_file import save_gait_model
 from flap_controller.memory import MemoryRow, closed_loop, open_loop, write_tables
 from flap_pipeline.cli import main
@@ -13,27 +12,11 @@ from flap_pipeline.readers import read_csv
 from flap_sim.core.batch import evaluate_batch
 from flap_sim.core.protocol import EvaluationProtocol
 
-
-def _model():
-    """Linear fits through two calibrated demo gaits at 11 and 15 m/s (fly within ~1 %)."""
-    g11 = [0.2195, 0.2961, 0.0187, 0.0031, 0.563, -0.0131, 0.1474, 0.3615]
-    g15 = [0.2221, 0.2302, -0.0165, 0.0007, 0.6929, -0.0064, 0.1261, 0.3825]
-    names = ('dihedral_amplitude_rad', 'period_s', 'inner_twist_offset_rad',
-             'inner_twist_amplitude_rad', 'inner_twist_phase', 'outer_twist_offset_rad',
-             'outer_twist_amplitude_rad', 'outer_twist_phase')
-    units = {'period_s': 's', 'inner_twist_phase': '1', 'outer_twist_phase': '1'}
-    params = {}
-    for n, a, b in zip(names, g11, g15, strict=True):
-        slope = (b - a) / 4.0
-        params[n] = ParameterModel(1, (a - 11.0 * slope, slope), units.get(n, 'rad'))
-    return GaitModel((11.0, 15.0), params)
-
-
 PROTOCOL = EvaluationProtocol(duration_s=20.0, window_s=6.0)
 
 
-def test_open_loop_flies_the_model_gait_from_each_start():
-    model = _model()
+def test_open_loop_flies_the_model_gait_from_each_start(demo_model):
+    model = demo_model
     rows = open_loop(model, [11.0, 15.0, 18.0], [8.0, 11.0], PROTOCOL)
     assert [(r.desired_mps, r.initial_mps) for r in rows] == [
         (11.0, 8.0), (15.0, 8.0), (18.0, 8.0), (11.0, 11.0), (15.0, 11.0), (18.0, 11.0)]
@@ -58,20 +41,20 @@ def test_tables_in_the_flight_layout_and_never_nan(tmp_path):
         write_tables([MemoryRow(11.0, 8.0, float('nan'), 0.0, 1.0, 1.0)], tmp_path / 'x')
 
 
-def test_closed_loop_holds_speed_from_another_start_better_than_open_loop(tmp_path):
+def test_closed_loop_holds_speed_from_another_start_better_than_open_loop(tmp_path, demo_model):
     path = tmp_path / 'model.yaml'
-    save_gait_model(_model(), path)
+    save_gait_model(demo_model, path)
     closed = closed_loop(str(path), [13.0], [9.0], 30.0, 6.0, jobs=1)[0]
-    opened = open_loop(_model(), [13.0], [9.0], EvaluationProtocol(duration_s=30.0,
+    opened = open_loop(demo_model, [13.0], [9.0], EvaluationProtocol(duration_s=30.0,
                                                                    window_s=6.0))[0]
     assert closed.sim_time_s == pytest.approx(30.0) and closed.note == ''
     assert closed.abs_error_pct < 3.0
     assert abs(closed.altitude_change_m) < abs(opened.altitude_change_m)
 
 
-def test_command_writes_tables_and_refuses_bad_speeds(tmp_path, capsys):
+def test_command_writes_tables_and_refuses_bad_speeds(tmp_path, capsys, demo_model):
     path = tmp_path / 'model.yaml'
-    save_gait_model(_model(), path)
+    save_gait_model(demo_model, path)
     out = tmp_path / 'memory'
     assert main(['memory', '--model', str(path), '--speeds', '11,13', '--starts', '9,14',
                  '--duration', '12', '--window', '4', '--out', str(out)]) == 0

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from flap_controller.core import analysis
-from flap_controller.core.gait_model import GaitModel, ParameterModel
 from flap_controller.core.phugoid_flight import Disturbance, fly_schedule
 from flap_controller.core.switching import KinematicsSwitcher, SwitchState
 from flap_sim.core.simulator import Simulator
@@ -57,23 +56,8 @@ def test_simulator_disturb_changes_the_state_and_refuses_bad_values():
     np.testing.assert_allclose(sim.state - before, [0, 0, 0, 2.0, -1.0, -0.5])
 
 
-def _demo_like_model():
-    """Linear fits through the demo's calibrated gaits at 11 and 15 m/s (fly within ~1 %)."""
-    g11 = [0.2195, 0.2961, 0.0187, 0.0031, 0.563, -0.0131, 0.1474, 0.3615]
-    g15 = [0.2221, 0.2302, -0.0165, 0.0007, 0.6929, -0.0064, 0.1261, 0.3825]
-    names = ('dihedral_amplitude_rad', 'period_s', 'inner_twist_offset_rad',
-             'inner_twist_amplitude_rad', 'inner_twist_phase', 'outer_twist_offset_rad',
-             'outer_twist_amplitude_rad', 'outer_twist_phase')
-    units = {'period_s': 's', 'inner_twist_phase': '1', 'outer_twist_phase': '1'}
-    params = {}
-    for n, a, b in zip(names, g11, g15, strict=True):
-        slope = (b - a) / 4.0
-        params[n] = ParameterModel(1, (a - 11.0 * slope, slope), units.get(n, 'rad'))
-    return GaitModel((11.0, 15.0), params)
-
-
-def test_closed_loop_recovers_from_a_gust_open_loop_does_not():
-    model = _demo_like_model()
+def test_closed_loop_recovers_from_a_gust_open_loop_does_not(demo_model):
+    model = demo_model
     gust = [Disturbance(8.0, headwind_mps=3.0, pitch_rate_kick_radps=0.3)]
     results = {}
     for loop in (True, False):
