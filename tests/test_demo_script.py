@@ -15,7 +15,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-FAKE = r'''
+FAKE = r"""
 import json, os, sys
 from pathlib import Path
 args = sys.argv[1:]
@@ -43,7 +43,7 @@ elif cmd == 'publish':
 elif cmd in ('families', 'analyze', 'calibrate') and out is not None:
     out.mkdir(parents=True, exist_ok=True)
     (out / ('families.csv' if cmd == 'families' else 'model.yaml')).write_text('x\n')
-'''
+"""
 
 
 def _run(tmp_path: Path, *args: str) -> list[list[str]]:
