@@ -5,6 +5,19 @@ trigonometry; the lane kernel (``lanes.py``) runs 16 side by side with the vecto
 ``vecmath``. Each piece here takes the sines and cosines it needs from its caller, so the
 arithmetic (and its order, hence the bits) is the same in both. The readable model they
 implement is ``dynamics.py`` (frames and conventions there).
+
+A stage's derivative is, in both kernels: ``world_to_body``, per panel ``panel_air``, per strip
+``strip_air``, the caller's angle of attack and polar, ``strip_force`` and ``strip_sums``, per
+panel ``panel_load``, then ``fuselage_and_downwash``, the tail (``tail_air``, the caller's
+angle and polar, ``tail_force``), ``gravity_loads``, ``applied_loads``, ``body_accelerations``
+and ``body_to_world``. What stays with the callers is only how each evaluates a function:
+atan2, exp, sin and cos (libm or ``vecmath``), the strip's unit vector (the scalar kernel
+divides by |v|, the lane kernel multiplies by its reciprocal), and a branch (scalar) or a
+select (lanes) where the air speed is zero; each keeps its own bits.
+
+Nothing here holds a float literal where a float32 value may flow (``strip_air``,
+``strip_force``, ``strip_sums``): the lane kernel's mixed precision calls them with float32
+arguments, and one float64 constant would promote its strip arithmetic to float64.
 """
 
 from __future__ import annotations
@@ -13,7 +26,24 @@ import math
 
 import numba
 
-from flap_sim.core.kernel_layout import P_SIZE
+from flap_sim.core.kernel_layout import (
+    P_AC0,
+    P_AC1,
+    P_AN0,
+    P_AN1,
+    P_BC0,
+    P_BC1,
+    P_BN0,
+    P_BN1,
+    P_CX,
+    P_CZ,
+    P_KC1,
+    P_KN0,
+    P_KN1,
+    P_NX,
+    P_NZ,
+    P_SIZE,
+)
 
 assert P_SIZE == 30  # store_panel writes the 30 values of a panel_frame one by one
 
@@ -135,3 +165,94 @@ def body_accelerations(fx, fz, m_o, thd, s1x, s1z, s2x, s2z, s3x, s3z, pdot, pcr
     schur = inertia - (s1x * s1x + s1z * s1z) / m_tot
     thdd = (r3 + (s1z * r1 - s1x * r2) / m_tot) / schur
     return (r1 + s1z * thdd) / m_tot, (r2 - s1x * thdd) / m_tot, thdd
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def world_to_body(cth, sth, vx, vz):  # noqa: ANN001, ANN201
+    """(x, z) body-axis components of the world-frame vector (vx, vz), pitch theta given by
+    its cosine and sine: the air-relative velocity (u, w) from the state."""
+    return cth * vx + sth * vz, -sth * vx + cth * vz
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def body_to_world(cth, sth, ax, az):  # noqa: ANN001, ANN201
+    """(x, z) world components of the body-axis vector (ax, az): the state's acceleration."""
+    return cth * ax - sth * az, sth * ax + cth * az
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def panel_air(kin, base, stride, u, w, thd):  # noqa: ANN001, ANN201
+    """(a_c, b_c, a_n, b_n): the air velocity on one panel's 3/4-chord line, chordwise
+    a_c + s b_c and normal a_n + s b_n at span s (both linear in s), from the body velocity
+    (u, w), the pitch rate ``thd`` and the panel's frame at ``kin[base + P_i * stride]``
+    (``store_panel``'s layout)."""
+    cx, cz = kin[base + P_CX * stride], kin[base + P_CZ * stride]
+    nx, nz = kin[base + P_NX * stride], kin[base + P_NZ * stride]
+    return (-(u * cx + w * cz + thd * kin[base + P_AC0 * stride]),
+            -(thd * kin[base + P_AC1 * stride] + kin[base + P_KC1 * stride]),
+            -(u * nx + w * nz + thd * kin[base + P_AN0 * stride] + kin[base + P_KN0 * stride]),
+            -(thd * kin[base + P_AN1 * stride] + kin[base + P_KN1 * stride]))
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def strip_air(a_c, b_c, a_n, b_n, s):  # noqa: ANN001, ANN201
+    """(chordwise, normal, magnitude) of the air velocity at the strip at span ``s`` of a panel
+    with ``panel_air`` coefficients (a_c, b_c, a_n, b_n); its angle of attack is
+    atan2(normal, -chordwise), whose sine and cosine are normal / |v| and -chordwise / |v|."""
+    wc = a_c + s * b_c
+    wn = a_n + s * b_n
+    return wc, wn, math.sqrt(wc * wc + wn * wn)
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def strip_force(cl, cd, wc, wn, h):  # noqa: ANN001, ANN201
+    """(chordwise, normal) force of one strip from its lift and drag coefficients and its air
+    (``strip_air``); ``h`` = rho c width |v| / 2. Lift is normal to the air, drag along it."""
+    return h * (cl * wn + cd * wc), h * (-cl * wc + cd * wn)
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def strip_sums(sum_c, sum_n, sum_sc, sum_sn, s, f_c, f_n):  # noqa: ANN001, ANN201
+    """A panel's four force sums (f_c, f_n, s f_c, s f_n) with the strip at span ``s`` added:
+    forces are linear in the sums, moments need their first moments in span."""
+    return sum_c + f_c, sum_n + f_n, sum_sc + s * f_c, sum_sn + s * f_n
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def panel_load(kin, base, stride, sum_c, sum_n, sum_sc, sum_sn):  # noqa: ANN001, ANN201
+    """(f_x, f_z, m_y) in body axes of one panel of both wings (the mirror panel doubles them;
+    the lateral forces cancel) from its ``strip_sums``; frame at ``kin[base + P_i * stride]``."""
+    cx, cz = kin[base + P_CX * stride], kin[base + P_CZ * stride]
+    nx, nz = kin[base + P_NX * stride], kin[base + P_NZ * stride]
+    return (2.0 * (cx * sum_c + nx * sum_n), 2.0 * (cz * sum_c + nz * sum_n),
+            2.0 * (kin[base + P_BC0 * stride] * sum_c + kin[base + P_BC1 * stride] * sum_sc
+                   + kin[base + P_BN0 * stride] * sum_n + kin[base + P_BN1 * stride] * sum_sn))
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def fuselage_and_downwash(u, w, fwx, fwz, rho, cda, sw, dw):  # noqa: ANN001, ANN201
+    """(airspeed, fuselage f_x, f_z, downwash angle at the tail) from the body velocity and
+    the wing force (fwx, fwz): the wing's lift coefficient is its force normal to the air over
+    rho |v|^2 S_w / 2 (0 at rest), the downwash ``dw`` = d eps / d C_L times it."""
+    speed = math.sqrt(u * u + w * w)
+    kf = -0.5 * rho * cda * speed
+    denom = 0.5 * rho * speed * speed * speed * sw
+    dpos = denom > 0.0
+    cl_wing = (-w * fwx + u * fwz) / (denom if dpos else 1.0) if dpos else 0.0
+    return speed, kf * u, kf * w, dw * cl_wing
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def gravity_loads(g, m_tot, cth, sth, s1x, s1z):  # noqa: ANN001, ANN201
+    """(x, z) body-axis weight and its pitching moment about the reference point (from the
+    first mass moment ``s1``: body and moving wings)."""
+    gx, gz = -g * sth, -g * cth
+    return m_tot * gx, m_tot * gz, s1x * gz - s1z * gx
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def applied_loads(fx_wf, fz_wf, m_w, ftx, ftz, lt, mgx, mgz, m_g):  # noqa: ANN001, ANN201
+    """(f_x, f_z, m_y) applied to the aircraft, summed in one order: wing and fuselage
+    (``fx_wf``, ``fz_wf``; wing moment ``m_w``), tail force (its moment arm ``lt`` behind the
+    reference point), weight (``gravity_loads``)."""
+    return fx_wf + ftx + mgx, fz_wf + ftz + mgz, m_w + (-lt * ftz) + m_g

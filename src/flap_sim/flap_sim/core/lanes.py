@@ -1,9 +1,14 @@
 """Population-lane batch kernel: LANES individuals advanced together so the math runs in SIMD.
 
 The physics and the order of operations are those of ``scalar_kernel.py`` (and so of the
-reference ``dynamics.py``); only the data layout differs, and the pieces whose arithmetic does
-not depend on it (gait sinusoid, panel frame, tail air and force, the 3x3 solve) are the same
-inline functions of ``kernel_physics.py``. Each worker keeps one flat work array
+reference ``dynamics.py``); only the data layout differs, and the arithmetic that does not
+depend on it (gait sinusoid, panel frame, the air at a panel and at a strip, strip forces and
+their sums, panel, fuselage, tail and gravity loads, the 3x3 solve) is the same inline
+functions of ``kernel_physics.py``. The kinematics' mass sums and the joint torques are the
+exception: the lanes take them from each panel's mass moments (``_moments``), the scalar
+kernel point by point. One ``_panel_strips`` serves both precisions: the float32 path passes a
+cast to float32 and ``vm.atan2_f32``/``exp_f32`` as arguments (numba inlines a function passed
+to an inline function, and the loop still vectorizes). Each worker keeps one flat work array
 ``W`` of ``N_ROWS`` rows x ``LANES`` lanes (lane = individual, innermost and contiguous; every
 row offset a compile-time constant) and runs each piece of a stage as a loop over the lanes,
 which LLVM vectorizes. libm's atan2/exp/sin/cos would stop it, so ``vecmath`` replaces them
@@ -83,14 +88,6 @@ from flap_sim.core.kernel_layout import (
     K_S3X,
     K_S3Z,
     K_SIZE,
-    P_AC0,
-    P_AC1,
-    P_AN0,
-    P_AN1,
-    P_BC0,
-    P_BC1,
-    P_BN0,
-    P_BN1,
     P_CAX,
     P_CAY,
     P_CAZ,
@@ -104,22 +101,28 @@ from flap_sim.core.kernel_layout import (
     P_ESAZ,
     P_ESDX,
     P_ESDZ,
-    P_KC1,
-    P_KN0,
-    P_KN1,
     P_NX,
-    P_NZ,
     P_QD,
     P_SIZE,
 )
 from flap_sim.core.kernel_physics import (
+    applied_loads,
     body_accelerations,
+    body_to_world,
     cross,
+    fuselage_and_downwash,
+    gravity_loads,
+    panel_air,
     panel_frame,
+    panel_load,
     sinusoid,
     store_panel,
+    strip_air,
+    strip_force,
+    strip_sums,
     tail_air,
     tail_force,
+    world_to_body,
 )
 from flap_sim.core.scalar_kernel import _guard
 from flap_sim.core.vecmath import (
@@ -130,7 +133,6 @@ from flap_sim.core.vecmath import (
 #: Individuals per worker advanced together (a multiple of the widest SIMD vector).
 LANES = 16
 L = LANES
-_F0, _F1 = np.float32(0.0), np.float32(1.0)
 
 # rows of the work array
 R_G = 0  # 8 genes
@@ -153,9 +155,10 @@ N_ROWS = R_F + 7
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
-def _coefficients(alpha, sin_alpha, cos_alpha, a, a0, cd0, ki, stall, inv_scale):  # noqa: ANN001, ANN202, E501
-    """``aero.section_coefficients`` with the vectorizable exp and 1 / scale."""
-    sigma = 1.0 / (1.0 + vm.exp(-(abs(alpha) - stall) * inv_scale))
+def _coefficients(alpha, sin_alpha, cos_alpha, a, a0, cd0, ki, stall, inv_scale, one, exp):  # noqa: ANN001, ANN202, E501
+    """``aero.section_coefficients`` with 1 / scale and a vectorizable ``exp``: ``vm.exp``
+    with ``one`` = 1.0, or ``vm.exp_f32`` with a float32 one and float32 arguments."""
+    sigma = one / (one + exp(-(abs(alpha) - stall) * inv_scale))
     return blended_polar(alpha, sin_alpha, cos_alpha, a, a0, cd0, ki, sigma)
 
 
@@ -248,22 +251,23 @@ def _kin(W, kb, cst, mom):  # noqa: ANN001, ANN202
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
 def _panel_air(W, kb, k, ln, u, w, thd):  # noqa: ANN001, ANN202
-    """Air velocity coefficients (a + s b) of panel ``k`` in lane ``ln`` (``_strips`` then
-    writes the panel's force sums whole)."""
-    b = (kb + k * P_SIZE) * L + ln
+    """Air velocity coefficients (a + s b) of panel ``k`` in lane ``ln`` into its R_PAN rows
+    (``_strips`` then writes the panel's force sums whole)."""
     rp = (R_PAN + 4 * k) * L + ln
-    cx, cz, nx, nz = W[b + P_CX * L], W[b + P_CZ * L], W[b + P_NX * L], W[b + P_NZ * L]
-    W[rp] = -(u * cx + w * cz + thd * W[b + P_AC0 * L])
-    W[rp + L] = -(thd * W[b + P_AC1 * L] + W[b + P_KC1 * L])
-    W[rp + 2 * L] = -(u * nx + w * nz + thd * W[b + P_AN0 * L] + W[b + P_KN0 * L])
-    W[rp + 3 * L] = -(thd * W[b + P_AN1 * L] + W[b + P_KN1 * L])
+    W[rp], W[rp + L], W[rp + 2 * L], W[rp + 3 * L] = panel_air(
+        W, (kb + k * P_SIZE) * L + ln, L, u, w, thd)
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
-def _coefficients_f32(alpha, sin_alpha, cos_alpha, a, a0, cd0, ki, stall, inv_scale):  # noqa: ANN001, ANN202, E501
-    """``_coefficients`` in float32 (every argument a float32)."""
-    sigma = _F1 / (_F1 + vm.exp_f32(-(abs(alpha) - stall) * inv_scale))
-    return blended_polar(alpha, sin_alpha, cos_alpha, a, a0, cd0, ki, sigma)  # type: ignore[arg-type]
+def _as_float32(x):  # noqa: ANN001, ANN202
+    """``x`` as a float32: the cast of the strips' float32 path."""
+    return np.float32(x)
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _as_float64(x):  # noqa: ANN001, ANN202
+    """``x`` unchanged (a float64): the cast of the strips' float64 path."""
+    return x
 
 
 @numba.njit(cache=True, error_model='numpy')
@@ -277,11 +281,15 @@ def _strips(W, n_in, half_rho_c, cst, st_s, st_w, single, S, D):  # noqa: ANN001
     """
     ns = st_s.size
     if single:
-        _strips_f32(W, 0, 0, n_in, half_rho_c, cst, st_s, st_w, S)
-        _strips_f32(W, 1, n_in, ns, half_rho_c, cst, st_s, st_w, S)
+        _panel_strips(W, 0, 0, n_in, half_rho_c, cst, st_s, st_w, S, _as_float32,
+                      vm.atan2_f32, vm.exp_f32)
+        _panel_strips(W, 1, n_in, ns, half_rho_c, cst, st_s, st_w, S, _as_float32,
+                      vm.atan2_f32, vm.exp_f32)
     else:
-        _strips_f64(W, 0, 0, n_in, half_rho_c, cst, st_s, st_w, D)
-        _strips_f64(W, 1, n_in, ns, half_rho_c, cst, st_s, st_w, D)
+        _panel_strips(W, 0, 0, n_in, half_rho_c, cst, st_s, st_w, D, _as_float64, vm.atan2,
+                      vm.exp)
+        _panel_strips(W, 1, n_in, ns, half_rho_c, cst, st_s, st_w, D, _as_float64, vm.atan2,
+                      vm.exp)
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
@@ -305,88 +313,50 @@ def _scatter_sums(W, rs, ac):  # noqa: ANN001, ANN202
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
-def _strips_f64(W, k, j0, j1, half_rho_c, cst, st_s, st_w, D):  # noqa: ANN001, ANN202
-    """``_strips`` in float64: the panel's coefficients in rows 4..7 of ``D``, its sums (from
-    zero, strip by strip, as a W row would hold them) in rows 0..3, written to W at the end."""
-    a, a0, cd0, ki = cst[C_A], cst[C_A0], cst[C_CD0], cst[C_KI]
-    stall, inv_scale = cst[C_STALL], 1.0 / cst[C_SCALE]
-    rp = (R_PAN + 4 * k) * L
-    rs = (R_SUM + 4 * k) * L
-    ac, pan = D[:4], D[4:]
-    _gather_panel(W, rp, pan, ac)
-    for j in range(j0, j1):
-        s = st_s[j]
-        hw = half_rho_c * st_w[j]
-        for ln in range(L):
-            wc = pan[0, ln] + s * pan[1, ln]
-            wn = pan[2, ln] + s * pan[3, ln]
-            vv = math.sqrt(wc * wc + wn * wn)
-            ok = vv > 0.0
-            inv = 1.0 / (vv if ok else 1.0)
-            alpha = vm.atan2(wn, -wc)
-            cl, cd = _coefficients(alpha, wn * inv, -wc * inv, a, a0, cd0, ki, stall, inv_scale)
-            h = hw * vv
-            f_c = h * (cl * wn + cd * wc) if ok else 0.0
-            f_n = h * (-cl * wc + cd * wn) if ok else 0.0
-            ac[0, ln] += f_c
-            ac[1, ln] += f_n
-            ac[2, ln] += s * f_c
-            ac[3, ln] += s * f_n
-    _scatter_sums(W, rs, ac)
+def _panel_strips(W, k, j0, j1, half_rho_c, cst, st_s, st_w, block, real, atan2, exp):  # noqa: ANN001, ANN202, E501
+    """Force sums of panel ``k`` (strips j0..j1) into its R_SUM rows, in the precision of the
+    scratch ``block`` (8, L), of the cast ``real`` and of ``atan2`` and ``exp``: float64 with
+    ``_as_float64``, ``vm.atan2``, ``vm.exp``; float32 with ``_as_float32``,
+    ``vm.atan2_f32``, ``vm.exp_f32`` (every constant cast, so nothing promotes).
 
-
-@numba.njit(cache=True, inline='always', error_model='numpy')
-def _strips_f32(W, k, j0, j1, half_rho_c, cst, st_s, st_w, S):  # noqa: ANN001, ANN202
-    """``_strips`` with float32 arithmetic (every constant cast, so nothing promotes).
-
-    ``S`` is the worker's float32 scratch (8, L): the panel's air-velocity coefficients in
-    rows 4..7 and its four force sums, accumulated lane by lane, in rows 0..3; the sums are
-    written to W once.
+    The panel's air-velocity coefficients are copied into rows 4..7 of ``block`` and its sums
+    accumulated, lane by lane, in rows 0..3, then written to W once.
     """
-    fa, fa0 = np.float32(cst[C_A]), np.float32(cst[C_A0])
-    fcd0, fki = np.float32(cst[C_CD0]), np.float32(cst[C_KI])
-    fstall, finv = np.float32(cst[C_STALL]), np.float32(1.0 / cst[C_SCALE])
-    rp = (R_PAN + 4 * k) * L
-    rs = (R_SUM + 4 * k) * L
-    ac, pan = S[:4], S[4:]
-    _gather_panel(W, rp, pan, ac)
+    zero, one = real(0.0), real(1.0)
+    a, a0, cd0, ki = real(cst[C_A]), real(cst[C_A0]), real(cst[C_CD0]), real(cst[C_KI])
+    stall, inv_scale = real(cst[C_STALL]), real(1.0 / cst[C_SCALE])
+    ac, pan = block[:4], block[4:]
+    _gather_panel(W, (R_PAN + 4 * k) * L, pan, ac)
     for j in range(j0, j1):
-        fs = np.float32(st_s[j])
-        fhw = np.float32(half_rho_c * st_w[j])
+        s = real(st_s[j])
+        hw = real(half_rho_c * st_w[j])
         for ln in range(L):
-            wc = pan[0, ln] + fs * pan[1, ln]
-            wn = pan[2, ln] + fs * pan[3, ln]
-            vv = np.sqrt(wc * wc + wn * wn)
-            ok = vv > _F0
-            inv = _F1 / (vv if ok else _F1)
-            alpha = vm.atan2_f32(wn, -wc)
-            cl, cd = _coefficients_f32(alpha, wn * inv, -wc * inv, fa, fa0, fcd0, fki, fstall,
-                                       finv)
-            h = fhw * vv
-            f_c = h * (cl * wn + cd * wc) if ok else _F0
-            f_n = h * (-cl * wc + cd * wn) if ok else _F0
-            ac[0, ln] += f_c
-            ac[1, ln] += f_n
-            ac[2, ln] += fs * f_c
-            ac[3, ln] += fs * f_n
-    _scatter_sums(W, rs, ac)
+            wc, wn, vv = strip_air(pan[0, ln], pan[1, ln], pan[2, ln], pan[3, ln], s)
+            ok = vv > zero
+            inv = one / (vv if ok else one)
+            alpha = atan2(wn, -wc)
+            cl, cd = _coefficients(alpha, wn * inv, -wc * inv, a, a0, cd0, ki, stall, inv_scale,
+                                   one, exp)
+            f_c, f_n = strip_force(cl, cd, wc, wn, hw * vv)
+            f_c = f_c if ok else zero
+            f_n = f_n if ok else zero
+            ac[0, ln], ac[1, ln], ac[2, ln], ac[3, ln] = strip_sums(
+                ac[0, ln], ac[1, ln], ac[2, ln], ac[3, ln], s, f_c, f_n)
+    _scatter_sums(W, (R_SUM + 4 * k) * L, ac)
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
 def _panel_load(W, kb, k, ln):  # noqa: ANN001, ANN202
     """(f_x, f_z, m_y) of panel ``k`` of both wings in lane ``ln``."""
-    b = (kb + k * P_SIZE) * L + ln
     rs = (R_SUM + 4 * k) * L + ln
-    sum_c, sum_n, sum_sc, sum_sn = W[rs], W[rs + L], W[rs + 2 * L], W[rs + 3 * L]
-    cx, cz, nx, nz = W[b + P_CX * L], W[b + P_CZ * L], W[b + P_NX * L], W[b + P_NZ * L]
-    return (2.0 * (cx * sum_c + nx * sum_n), 2.0 * (cz * sum_c + nz * sum_n),
-            2.0 * (W[b + P_BC0 * L] * sum_c + W[b + P_BC1 * L] * sum_sc
-                   + W[b + P_BN0 * L] * sum_n + W[b + P_BN1 * L] * sum_sn))
+    return panel_load(W, (kb + k * P_SIZE) * L + ln, L, W[rs], W[rs + L], W[rs + 2 * L],
+                      W[rs + 3 * L])
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
-def _stage_post(W, ry, kb, rdy, cst, cit, sit):  # noqa: ANN001, ANN202
-    """Wing loads from the panel sums, fuselage, tail, and the 3x3 solve of one stage."""
+def _stage_post(W, ry, kb, rdy, cst, cos_it, sin_it):  # noqa: ANN001, ANN202
+    """Wing loads from the panel sums, fuselage, tail, and the 3x3 solve of one stage (the
+    tail incidence's cosine and sine given)."""
     rho, g = cst[C_RHO], cst[C_G]
     stall, inv_scale = cst[C_STALL], 1.0 / cst[C_SCALE]
     lt, m_tot = cst[C_LT], cst[C_M]
@@ -395,40 +365,35 @@ def _stage_post(W, ry, kb, rdy, cst, cit, sit):  # noqa: ANN001, ANN202
         u, w, cth, sth = W[R_U * L + ln], W[R_W * L + ln], W[R_CTH * L + ln], W[R_STH * L + ln]
         fx0, fz0, m0 = _panel_load(W, kb, 0, ln)
         fx1, fz1, m1 = _panel_load(W, kb, 1, ln)
-        fwx = (0.0 + fx0) + fx1
+        fwx = (0.0 + fx0) + fx1  # the scalar kernel's sums from zero, in its order
         fwz = (0.0 + fz0) + fz1
         mw = (0.0 + m0) + m1
-        speed = math.sqrt(u * u + w * w)
-        kf = -0.5 * rho * cst[C_CDA] * speed
-        ffx, ffz = kf * u, kf * w
-        denom = 0.5 * rho * speed * speed * speed * cst[C_SW]
-        dpos = denom > 0.0
-        W[(R_F + 3) * L + ln] = (-w * fwx + u * fwz) / (denom if dpos else 1.0) if dpos else 0.0
-        gx, gz = -g * sth, -g * cth
-        s1x, s1z = W[(kb + K_S1X) * L + ln], W[(kb + K_S1Z) * L + ln]
+        _, ffx, ffz, eps = fuselage_and_downwash(u, w, fwx, fwz, rho, cst[C_CDA], cst[C_SW],
+                                                 cst[C_DW])
+        mgx, mgz, m_g = gravity_loads(g, m_tot, cth, sth, W[(kb + K_S1X) * L + ln],
+                                      W[(kb + K_S1Z) * L + ln])
         W[R_F * L + ln] = fwx + ffx
         W[(R_F + 1) * L + ln] = fwz + ffz
         W[(R_F + 2) * L + ln] = mw
-        W[(R_F + 4) * L + ln] = m_tot * gx
-        W[(R_F + 5) * L + ln] = m_tot * gz
-        W[(R_F + 6) * L + ln] = s1x * gz - s1z * gx
+        W[(R_F + 3) * L + ln] = eps
+        W[(R_F + 4) * L + ln] = mgx
+        W[(R_F + 5) * L + ln] = mgz
+        W[(R_F + 6) * L + ln] = m_g
     for ln in range(L):  # tail
         u, w = W[R_U * L + ln], W[R_W * L + ln]
         thd = W[(ry + 5) * L + ln]
-        eps = cst[C_DW] * W[(R_F + 3) * L + ln]
-        wct, wnt, vt = tail_air(u, w, thd, lt, cit, sit)
-        alpha_t = vm.atan2(wnt, -wct) - eps
+        wct, wnt, vt = tail_air(u, w, thd, lt, cos_it, sin_it)
+        alpha_t = vm.atan2(wnt, -wct) - W[(R_F + 3) * L + ln]
         s_t, c_t = vm.sin_cos(alpha_t)
         cl_t, cd_t = _coefficients(alpha_t, s_t, c_t, cst[C_AT], 0.0, cst[C_CDT], cst[C_KIT],
-                                   stall, inv_scale)
-        ftx, ftz = tail_force(cl_t, cd_t, wct, wnt, 0.5 * rho * cst[C_ST] * vt, cit, sit)
+                                   stall, inv_scale, 1.0, vm.exp)
+        ftx, ftz = tail_force(cl_t, cd_t, wct, wnt, 0.5 * rho * cst[C_ST] * vt, cos_it, sin_it)
         tok = vt > 0.0
         ftx = ftx if tok else 0.0
         ftz = ftz if tok else 0.0
-        m_tail = -lt * ftz
-        W[R_F * L + ln] = W[R_F * L + ln] + ftx + W[(R_F + 4) * L + ln]
-        W[(R_F + 1) * L + ln] = W[(R_F + 1) * L + ln] + ftz + W[(R_F + 5) * L + ln]
-        W[(R_F + 2) * L + ln] = W[(R_F + 2) * L + ln] + m_tail + W[(R_F + 6) * L + ln]
+        W[R_F * L + ln], W[(R_F + 1) * L + ln], W[(R_F + 2) * L + ln] = applied_loads(
+            W[R_F * L + ln], W[(R_F + 1) * L + ln], W[(R_F + 2) * L + ln], ftx, ftz, lt,
+            W[(R_F + 4) * L + ln], W[(R_F + 5) * L + ln], W[(R_F + 6) * L + ln])
     for ln in range(L):  # the 3x3 solve
         cth, sth = W[R_CTH * L + ln], W[R_STH * L + ln]
         thd = W[(ry + 5) * L + ln]
@@ -441,28 +406,25 @@ def _stage_post(W, ry, kb, rdy, cst, cit, sit):  # noqa: ANN001, ANN202
         W[rdy * L + ln] = W[(ry + 3) * L + ln]
         W[(rdy + 1) * L + ln] = W[(ry + 4) * L + ln]
         W[(rdy + 2) * L + ln] = thd
-        W[(rdy + 3) * L + ln] = cth * ax_b - sth * az_b
-        W[(rdy + 4) * L + ln] = sth * ax_b + cth * az_b
+        W[(rdy + 3) * L + ln], W[(rdy + 4) * L + ln] = body_to_world(cth, sth, ax_b, az_b)
         W[(rdy + 5) * L + ln] = thdd
         W[R_ACC * L + ln], W[(R_ACC + 1) * L + ln], W[(R_ACC + 2) * L + ln] = ax_b, az_b, thdd
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
-def _derivs(W, ry, kb, rdy, cst, st_s, st_w, n_in, cit, sit, single, S, D):  # noqa: ANN001, ANN202, E501
+def _derivs(W, ry, kb, rdy, cst, st_s, st_w, n_in, cos_it, sin_it, single, S, D):  # noqa: ANN001, ANN202, E501
     """State derivative of rows ry.. into rows rdy..; body accelerations into R_ACC."""
-    rho = cst[C_RHO]
-    half_rho_c = 0.5 * rho * cst[C_CHORD]
+    half_rho_c = 0.5 * cst[C_RHO] * cst[C_CHORD]
     for ln in range(L):
         theta, vxw, vzw, thd = W[(ry + 2) * L + ln], W[(ry + 3) * L + ln], \
             W[(ry + 4) * L + ln], W[(ry + 5) * L + ln]
         sth, cth = vm.sin_cos(theta)
-        u = cth * vxw + sth * vzw
-        w = -sth * vxw + cth * vzw
+        u, w = world_to_body(cth, sth, vxw, vzw)
         W[R_U * L + ln], W[R_W * L + ln], W[R_CTH * L + ln], W[R_STH * L + ln] = u, w, cth, sth
         _panel_air(W, kb, 0, ln, u, w, thd)
         _panel_air(W, kb, 1, ln, u, w, thd)
     _strips(W, n_in, half_rho_c, cst, st_s, st_w, single, S, D)
-    _stage_post(W, ry, kb, rdy, cst, cit, sit)
+    _stage_post(W, ry, kb, rdy, cst, cos_it, sin_it)
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
@@ -535,6 +497,15 @@ def _joint_power(W, cst, mom):  # noqa: ANN001, ANN202
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
+def _stage_state(W, rk, h):  # noqa: ANN001, ANN202
+    """The state of an RK4 stage into rows R_YT: rows R_Y plus ``h`` times the slope in rows
+    ``rk``."""
+    for m in range(6):
+        for ln in range(L):
+            W[(R_YT + m) * L + ln] = W[(R_Y + m) * L + ln] + h * W[(rk + m) * L + ln]
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
 def _load(W, rec, ln, ind, genes, theta0, speed0, n_steps_arr, k_ws_arr):  # noqa: ANN001, ANN202
     """Put individual ``ind`` into lane ``ln`` at the protocol start."""
     for m in range(8):
@@ -553,7 +524,7 @@ def _load(W, rec, ln, ind, genes, theta0, speed0, n_steps_arr, k_ws_arr):  # noq
 
 @numba.njit(cache=True, error_model='numpy')
 def _run_worker(idx, queue, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, cst, st_s,  # noqa: ANN001, ANN202, E501
-                st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel, raw, cit, sit, single):
+                st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel, raw, cos_it, sin_it, single):
     """Fly individuals of ``idx`` through LANES lanes, refilling lanes as individuals finish.
 
     Every worker takes its next individual from the shared counter ``queue[0]`` (an atomic
@@ -587,20 +558,14 @@ def _run_worker(idx, queue, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, gu
         for ln in range(L):
             W[R_T * L + ln] = steps[ln] * dt + dt
         _kin(W, R_KC, cst, mom)
-        _derivs(W, R_Y, R_KA, R_K1, cst, st_s, st_w, n_in, cit, sit, single, S, D)
+        _derivs(W, R_Y, R_KA, R_K1, cst, st_s, st_w, n_in, cos_it, sin_it, single, S, D)
         _joint_power(W, cst, mom)
-        for m in range(6):
-            for ln in range(L):
-                W[(R_YT + m) * L + ln] = W[(R_Y + m) * L + ln] + half * W[(R_K1 + m) * L + ln]
-        _derivs(W, R_YT, R_KB, R_K2, cst, st_s, st_w, n_in, cit, sit, single, S, D)
-        for m in range(6):
-            for ln in range(L):
-                W[(R_YT + m) * L + ln] = W[(R_Y + m) * L + ln] + half * W[(R_K2 + m) * L + ln]
-        _derivs(W, R_YT, R_KB, R_K3, cst, st_s, st_w, n_in, cit, sit, single, S, D)
-        for m in range(6):
-            for ln in range(L):
-                W[(R_YT + m) * L + ln] = W[(R_Y + m) * L + ln] + dt * W[(R_K3 + m) * L + ln]
-        _derivs(W, R_YT, R_KC, R_K4, cst, st_s, st_w, n_in, cit, sit, single, S, D)
+        _stage_state(W, R_K1, half)
+        _derivs(W, R_YT, R_KB, R_K2, cst, st_s, st_w, n_in, cos_it, sin_it, single, S, D)
+        _stage_state(W, R_K2, half)
+        _derivs(W, R_YT, R_KB, R_K3, cst, st_s, st_w, n_in, cos_it, sin_it, single, S, D)
+        _stage_state(W, R_K3, dt)
+        _derivs(W, R_YT, R_KC, R_K4, cst, st_s, st_w, n_in, cos_it, sin_it, single, S, D)
         for m in range(6):
             for ln in range(L):
                 W[(R_YT + m) * L + ln] = W[(R_Y + m) * L + ln] + sixth * (

@@ -10,8 +10,12 @@ twist trigonometry is done once per panel, the mirrored wing is never computed (
 
 It uses libm's atan2/exp/sin/cos exactly as the reference does. The batch kernel
 (``scalar_kernel.fly_batch_scalar``) and the step-by-step simulator's kernel (``step_kernel.py``)
-run these functions; the layout-free pieces are in ``kernel_physics.py`` and the buffer layouts
-in ``kernel_layout.py``, both shared with the population-lane kernel (``lanes.py``).
+run these functions; the layout-free pieces (all of a stage's derivative but how atan2,
+exp, sin and cos are evaluated) are in ``kernel_physics.py`` and the buffer layouts in
+``kernel_layout.py``, both shared with the population-lane kernel (``lanes.py``). The mass sums
+of ``_joint_kinematics`` and the torques of ``_joint_power`` are this kernel's own: it sums them
+point by point, as the reference does, where the lane kernel uses each panel's mass moments
+(the same quantities, other bits).
 """
 
 from __future__ import annotations
@@ -58,14 +62,6 @@ from flap_sim.core.kernel_layout import (
     K_S2Z,
     K_S3X,
     K_S3Z,
-    P_AC0,
-    P_AC1,
-    P_AN0,
-    P_AN1,
-    P_BC0,
-    P_BC1,
-    P_BN0,
-    P_BN1,
     P_CAX,
     P_CAY,
     P_CAZ,
@@ -79,22 +75,28 @@ from flap_sim.core.kernel_layout import (
     P_ESAZ,
     P_ESDX,
     P_ESDZ,
-    P_KC1,
-    P_KN0,
-    P_KN1,
     P_NX,
-    P_NZ,
     P_QD,
     P_SIZE,
 )
 from flap_sim.core.kernel_physics import (
+    applied_loads,
     body_accelerations,
+    body_to_world,
     cross,
+    fuselage_and_downwash,
+    gravity_loads,
+    panel_air,
     panel_frame,
+    panel_load,
     sinusoid,
     store_panel,
+    strip_air,
+    strip_force,
+    strip_sums,
     tail_air,
     tail_force,
+    world_to_body,
 )
 
 _coefficients = numba.njit(cache=True, inline='always')(section_coefficients)
@@ -157,53 +159,40 @@ def _joint_kinematics(phi, phid, phidd, tw_i, twd_i, twdd_i, tw_e, twd_e, twdd_e
 
 @numba.njit(cache=True)
 def _derivatives(y, kin, cst, st_s, st_w, st_panel, n_in, dy, acc, fc, fn):  # noqa: ANN001, ANN202
-    """State derivative into ``dy``; body accelerations into ``acc``; strip forces into fc, fn."""
-    rho, g = cst[C_RHO], cst[C_G]
+    """State derivative into ``dy``; body accelerations into ``acc``; strip forces into fc, fn.
+
+    The physics is ``kernel_physics``'s, in its order; here only libm's functions, the strip's
+    unit vector by division and the branches where an air speed is zero.
+    """
+    rho = cst[C_RHO]
     theta, vxw, vzw, thd = y[2], y[3], y[4], y[5]
     cth, sth = math.cos(theta), math.sin(theta)
-    u = cth * vxw + sth * vzw
-    w = -sth * vxw + cth * vzw
+    u, w = world_to_body(cth, sth, vxw, vzw)
     half_rho_c = 0.5 * rho * cst[C_CHORD]
     fwx = fwz = mw = 0.0
     for k in range(2):
-        b = k * P_SIZE
-        cx, cz, nx, nz = kin[b + P_CX], kin[b + P_CZ], kin[b + P_NX], kin[b + P_NZ]
-        a_c = -(u * cx + w * cz + thd * kin[b + P_AC0])
-        b_c = -(thd * kin[b + P_AC1] + kin[b + P_KC1])
-        a_n = -(u * nx + w * nz + thd * kin[b + P_AN0] + kin[b + P_KN0])
-        b_n = -(thd * kin[b + P_AN1] + kin[b + P_KN1])
+        a_c, b_c, a_n, b_n = panel_air(kin, k * P_SIZE, 1, u, w, thd)
         sum_c = sum_n = sum_sc = sum_sn = 0.0
         j0 = 0 if k == 0 else n_in
         j1 = n_in if k == 0 else st_s.size
         for j in range(j0, j1):
             s = st_s[j]
-            wc = a_c + s * b_c
-            wn = a_n + s * b_n
-            vv = math.sqrt(wc * wc + wn * wn)
+            wc, wn, vv = strip_air(a_c, b_c, a_n, b_n, s)
             f_c = f_n = 0.0
             if vv > 0.0:
                 alpha = math.atan2(wn, -wc)
                 cl, cd = _coefficients(alpha, wn / vv, -wc / vv, cst[C_A], cst[C_A0],
                                        cst[C_CD0], cst[C_KI], cst[C_STALL], cst[C_SCALE])
-                h = half_rho_c * st_w[j] * vv
-                f_c = h * (cl * wn + cd * wc)
-                f_n = h * (-cl * wc + cd * wn)
+                f_c, f_n = strip_force(cl, cd, wc, wn, half_rho_c * st_w[j] * vv)
             fc[j] = f_c
             fn[j] = f_n
-            sum_c += f_c
-            sum_n += f_n
-            sum_sc += s * f_c
-            sum_sn += s * f_n
-        fwx += 2.0 * (cx * sum_c + nx * sum_n)
-        fwz += 2.0 * (cz * sum_c + nz * sum_n)
-        mw += 2.0 * (kin[b + P_BC0] * sum_c + kin[b + P_BC1] * sum_sc
-                     + kin[b + P_BN0] * sum_n + kin[b + P_BN1] * sum_sn)
-    speed = math.sqrt(u * u + w * w)
-    kf = -0.5 * rho * cst[C_CDA] * speed
-    ffx, ffz = kf * u, kf * w
-    denom = 0.5 * rho * speed * speed * speed * cst[C_SW]
-    cl_wing = (-w * fwx + u * fwz) / denom if denom > 0.0 else 0.0
-    eps = cst[C_DW] * cl_wing
+            sum_c, sum_n, sum_sc, sum_sn = strip_sums(sum_c, sum_n, sum_sc, sum_sn, s, f_c, f_n)
+        fx, fz, my = panel_load(kin, k * P_SIZE, 1, sum_c, sum_n, sum_sc, sum_sn)
+        fwx += fx
+        fwz += fz
+        mw += my
+    speed, ffx, ffz, eps = fuselage_and_downwash(u, w, fwx, fwz, rho, cst[C_CDA], cst[C_SW],
+                                                 cst[C_DW])
     lt = cst[C_LT]
     cit, sit = math.cos(cst[C_IT]), math.sin(cst[C_IT])
     wct, wnt, vt = tail_air(u, w, thd, lt, cit, sit)
@@ -213,19 +202,15 @@ def _derivatives(y, kin, cst, st_s, st_w, st_panel, n_in, dy, acc, fc, fn):  # n
         cl_t, cd_t = _coefficients(alpha_t, math.sin(alpha_t), math.cos(alpha_t), cst[C_AT],
                                    0.0, cst[C_CDT], cst[C_KIT], cst[C_STALL], cst[C_SCALE])
         ftx, ftz = tail_force(cl_t, cd_t, wct, wnt, 0.5 * rho * cst[C_ST] * vt, cit, sit)
-    m_tail = -lt * ftz
     m_tot = cst[C_M]
-    gx, gz = -g * sth, -g * cth
     s1x, s1z = kin[K_S1X], kin[K_S1Z]
-    fx = fwx + ffx + ftx + m_tot * gx
-    fz = fwz + ffz + ftz + m_tot * gz
-    m_o = mw + m_tail + (s1x * gz - s1z * gx)
+    mgx, mgz, m_g = gravity_loads(cst[C_G], m_tot, cth, sth, s1x, s1z)
+    fx, fz, m_o = applied_loads(fwx + ffx, fwz + ffz, mw, ftx, ftz, lt, mgx, mgz, m_g)
     ax_b, az_b, thdd = body_accelerations(fx, fz, m_o, thd, s1x, s1z, kin[K_S2X], kin[K_S2Z],
                                           kin[K_S3X], kin[K_S3Z], kin[K_PDOT], kin[K_PCROSS],
                                           kin[K_INERTIA], m_tot)
     dy[0], dy[1], dy[2] = vxw, vzw, thd
-    dy[3] = cth * ax_b - sth * az_b
-    dy[4] = sth * ax_b + cth * az_b
+    dy[3], dy[4] = body_to_world(cth, sth, ax_b, az_b)
     dy[5] = thdd
     acc[0], acc[1], acc[2] = ax_b, az_b, thdd
     return speed, math.atan2(-w, u)
