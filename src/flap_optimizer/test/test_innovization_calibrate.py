@@ -68,6 +68,32 @@ def test_calibration_inverts_the_flown_speed_without_crossing_a_crash(tmp_path):
         calibrate_model(model, Evaluator(), protocol)
 
 
+def test_calibration_leaves_out_flights_that_climb_or_dive():
+    class Wild(Evaluator):
+        """Between arguments 15.4 and 16.6 the gaits dive through a 30 m band, 4 m/s slower."""
+
+        def __call__(self, genes):
+            out = []
+            for g, r in zip(np.atleast_2d(genes), super().__call__(genes), strict=True):
+                if 15.4 < _argument(g) < 16.6:
+                    r = r.__class__(**{**r.__dict__, 'speed_mps': r.speed_mps - 4.0,
+                                       'altitude_band_m': 30.0, 'status': 'not_level'})
+                out.append(r)
+            return out
+    protocol = EvaluationProtocol()
+    model, rows = calibrate_model(_model(), Wild(), protocol, points=41)
+    wild = [r for r in rows if 15.4 < r['argument_mps'] < 16.6]
+    assert len(wild) == 5 and not any(r['valid'] for r in wild)
+    assert model.metadata['calibration_max_band_m'] == 5.0
+    # 13.5 m/s lies in the dive's arguments: the nearest steady flight (13.2 m/s at 15.25)
+    assert _argument(model.kinematics(13.5)) == pytest.approx(15.25)
+    # counting the dive, the inverse would use the jump from it to 16.75 (flies 14.4 m/s)
+    loose, _ = calibrate_model(_model(), Wild(), protocol, points=41, max_band_m=50.0)
+    assert _argument(loose.kinematics(13.5)) == pytest.approx(16.5 + 3.3 / 4.2 * 0.25)
+    with pytest.raises(ValueError, match=r'max_band_m=0\.0 must be a finite number'):
+        calibrate_model(_model(), Wild(), protocol, max_band_m=0.0)
+
+
 def test_calibration_refuses_a_model_that_flies_nothing():
     class Crash(Evaluator):
         def __call__(self, genes):

@@ -10,6 +10,13 @@ fitted kinematics at the argument measured to fly it, interpolating only between
 measurements (``flap_controller.core.gait_model``): a feed-forward inverse, no feedback.
 Arguments stay inside the fitted domain (no extrapolation), so the calibrated domain is the
 range those gaits fly.
+
+A measurement counts only when its flight is steady enough for its mean speed to mean
+something: not invalid, and its altitude band over the window at most ``MAX_BAND_M``. A gait
+that climbs or dives tens of metres flies some mean speed too, and a demo model's did so for
+arguments 25.3-26.7 m/s (bands 32-44 m, mean speeds 20.7-23.2 m/s): the inverse picked 26.8
+for 25 m/s, where the next steady flights lie, and that gait flew 26.6 m/s (6.6 %) while the
+uncalibrated argument 25 flew 24.8.
 """
 
 from __future__ import annotations
@@ -26,30 +33,40 @@ from flap_controller.core.gait_model import GaitModel
 from flap_optimizer.innovization.baseline import Evaluator
 from flap_sim.core.protocol import STATUS_INVALID, EvaluationProtocol
 
+#: Largest altitude band over the window (m) of a flight the calibration uses: the limit the
+#: constant-speed flights are held to (within 5 m over the window).
+MAX_BAND_M = 5.0
+
 
 def calibrate_model(model: GaitModel, evaluator: Evaluator, protocol: EvaluationProtocol,
-                    points: int = 81) -> tuple[GaitModel, list[dict[str, Any]]]:
+                    points: int = 81, max_band_m: float = MAX_BAND_M
+                    ) -> tuple[GaitModel, list[dict[str, Any]]]:
     """Return the calibrated model and one row per argument evaluated.
 
-    ``ValueError`` if fewer than 2 of the model's gaits fly a valid flight.
+    ``ValueError`` if fewer than 2 of the model's gaits fly a valid flight (not invalid, an
+    altitude band of at most ``max_band_m``).
     """
     if model.calibration is not None:
         raise ValueError('the model is already calibrated')
     if not 2 <= points <= 10_000:
         raise ValueError(f'points={points} outside the allowed range [2, 10000]')
+    if not (math.isfinite(max_band_m) and max_band_m > 0.0):
+        raise ValueError(f'max_band_m={max_band_m!r} must be a finite number of metres > 0')
     lo, hi = model.speed_domain_mps
     arguments = np.linspace(lo, hi, points)
     genes = np.array([model.kinematics(a) for a in arguments])
     results = list(evaluator(genes))
-    valid = tuple(r.status != STATUS_INVALID and math.isfinite(r.speed_mps) for r in results)
+    valid = tuple(r.status != STATUS_INVALID and math.isfinite(r.speed_mps)
+                  and r.altitude_band_m <= max_band_m for r in results)
     if sum(valid) < 2:
-        raise ValueError(f'only {sum(valid)} of {points} model gaits fly a valid flight: '
-                         'cannot calibrate')
+        raise ValueError(f'only {sum(valid)} of {points} model gaits fly a valid flight with an '
+                         f'altitude band of at most {max_band_m:g} m: cannot calibrate')
     speed = tuple(float(r.speed_mps) if ok else 0.0
                   for r, ok in zip(results, valid, strict=True))
     flown = [v for v, ok in zip(speed, valid, strict=True) if ok]
     metadata = dict(model.metadata)
     metadata.update(fit_speed_domain_mps=[lo, hi], calibration_points=points,
+                    calibration_max_band_m=max_band_m,
                     calibration_protocol={'duration_s': protocol.duration_s,
                                           'window_s': protocol.window_s,
                                           'initial_speed_mps': protocol.initial_speed_mps})

@@ -277,6 +277,9 @@ def register_calibrate(subparsers: Any) -> None:
     p.add_argument('model', type=Path, nargs='+', help='model.yaml from flap analyze')
     p.add_argument('--out', required=True, type=Path, help='output directory')
     p.add_argument('--points', type=int, default=81, help='arguments evaluated')
+    p.add_argument('--max-band', type=float, default=None, metavar='M',
+                   help='largest altitude band (m) over the window of a flight the calibration '
+                   'uses (default 5)')
     p.add_argument('--threads', type=int, default=None, help='evaluation threads')
     p.add_argument('--duration-s', type=float, default=None, help='flight duration override')
     p.add_argument('--window-s', type=float, default=None, help='averaging window override')
@@ -303,8 +306,9 @@ def _run_calibrate(args: argparse.Namespace) -> int:
         if model.calibration is not None:
             raise ValueError(f'{path}: already calibrated; calibrate its source model instead')
         out = args.out if len(sources) == 1 else args.out / f'piece{i}'
-        calibrated, rows = calibrate_model(model, default_evaluator(protocol, args.threads),
-                                           protocol, points=args.points)
+        calibrated, rows = calibrate_model(
+            model, default_evaluator(protocol, args.threads), protocol, points=args.points,
+            **({} if args.max_band is None else {'max_band_m': args.max_band}))
         out.mkdir(parents=True, exist_ok=True)
         save_gait_model(calibrated, out / 'model.yaml')
         write_calibration_csv(rows, out / 'calibration.csv')
