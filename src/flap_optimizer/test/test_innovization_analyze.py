@@ -246,3 +246,62 @@ def test_nsga2_total_leaves_out_the_front_extensions(tmp_path):
     summary = analyze([tmp_path], tmp_path / 'out').summary
     assert summary['evaluations']['total'] == 540
     assert summary['evaluations']['nsga2_total'] == 500
+
+
+def _wiggle_runs(root):
+    """One run whose inner twist amplitude wiggles (three periods over the front) about 0.4."""
+    rng = np.random.default_rng(5)
+    v = np.sort(rng.uniform(5.0, 30.0, 120))
+    genes = _genes(v)
+    genes[:, 3] = 0.4 + 0.05 * np.sin(2.0 * np.pi * 3.0 * (v - 5.0) / 25.0)
+    d = root / 'max_speed' / 'run0'
+    d.mkdir(parents=True)
+    (d / 'run.json').write_text(json.dumps({'experiment': 'max_speed', 'run': 0, 'seed': 1}),
+                                encoding='utf-8')
+    with (d / 'front.csv').open('w', newline='') as handle:
+        w = csv.writer(handle)
+        w.writerow([*GENE_NAMES, 'speed_mps', 'power_w'])
+        for g, s in zip(genes + rng.normal(0.0, 0.002, genes.shape), v, strict=True):
+            w.writerow([*g, s, _power(s)])
+    return root
+
+
+def _flies_without_the_wiggle(genes):
+    """Level at the speed gene 5 encodes only where the inner twist amplitude is 0.4 +- 0.01."""
+    from flap_sim.core.protocol import EvaluationResult
+    out = []
+    for g in np.atleast_2d(genes):
+        ok = abs(g[3] - 0.4) <= 0.01
+        out.append(EvaluationResult(
+            speed_mps=5.0 + 25.0 * (g[5] + 0.1) / 0.2, power_w=30.0, net_power_w=30.0,
+            altitude_change_m=0.0, altitude_band_m=0.5 if ok else 3.0, window_s=20.0,
+            violation=0.0 if ok else 2.0, status='ok' if ok else 'not_level'))
+    return out
+
+
+def test_a_lower_degree_cap_replaces_the_cv_degrees_only_when_it_flies_better(tmp_path):
+    runs = _wiggle_runs(tmp_path / 'runs')
+    plain = analyze([runs], tmp_path / 'plain')
+    assert plain.fits['inner_twist_amplitude_rad'].auto.degree >= 7  # CV follows the wiggle
+    assert plain.summary['degree_cap']['chosen'] == 10
+    assert 'no flight check' in plain.summary['degree_cap']['reason']
+
+    flown = analyze([runs], tmp_path / 'flown', evaluator=_flies_without_the_wiggle)
+    cap = flown.summary['degree_cap']
+    scores = {c['max_degree']: c['score'] for c in cap['candidates']}
+    assert list(scores) == [10, 7, 5, 3]
+    assert cap['chosen'] < 10 and scores[cap['chosen']] == max(scores.values()) > scores[10]
+    assert all(f.auto.degree <= cap['chosen'] for f in flown.fits.values())
+    model = load_gait_model(tmp_path / 'flown' / 'model.yaml')
+    assert model.metadata['selection']['max_degree'] == cap['chosen']
+    summary = json.loads((tmp_path / 'flown' / 'summary.json').read_text(encoding='utf-8'))
+    assert summary['degree_cap']['chosen'] == cap['chosen']
+    assert summary['selection']['max_degree'] == cap['chosen']
+
+    # every gait flies: no cap flies better, the cross-validated degrees stay
+    def everything(genes):
+        return [r.__class__(**{**r.__dict__, 'status': 'ok', 'violation': 0.0})
+                for r in _flies_without_the_wiggle(genes)]
+    kept = analyze([runs], tmp_path / 'kept', evaluator=everything)
+    assert kept.summary['degree_cap']['chosen'] == 10
+    assert kept.fits['inner_twist_amplitude_rad'].auto.degree >= 7

@@ -68,6 +68,10 @@ def u_section(lines: list[str], root: Path) -> None:
     choice = summary.get('model_choice') or {}
     if choice:
         lines += [f"Model: **{choice.get('chosen')}** — {choice.get('reason')}.", '']
+    cap = summary.get('degree_cap') or {}
+    if cap:
+        lines += [f"Polynomial degrees: **at most {cap.get('chosen')}** — {cap.get('reason')}.",
+                  '']
 
 
 def extension_section(lines: list[str], root: Path) -> None:

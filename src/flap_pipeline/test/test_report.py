@@ -71,7 +71,8 @@ def test_report_shows_the_search_stages(tmp_path):
     summary.update(evaluations={'nsga2_total': 700}, branches=[
         {'branch': 0, 'points': 2, 'speed_mps': [9.0, 9.5], 'power_w': [150.0, 200.0],
          'median_dihedral_amplitude_deg': 37.0, 'median_period_s': 0.22}],
-        model_choice={'chosen': 'piecewise', 'reason': 'the branch fits fly 90 %'})
+        model_choice={'chosen': 'piecewise', 'reason': 'the branch fits fly 90 %'},
+        degree_cap={'chosen': 5, 'reason': 'degree cap 5: it flies more of them'})
     (tmp_path / 'analysis' / 'summary.json').write_text(json.dumps(summary))
     (tmp_path / 'analysis' / 'merged_front.csv').write_text(
         'speed_mps,power_w\n9.0,200\n9.5,150\n10.8,15.5\n12,20\n')
@@ -91,6 +92,7 @@ def test_report_shows_the_search_stages(tmp_path):
     assert '| slow | 1 | 0 | – | no level gait at 6.5 m/s | 960 |' in text
     assert '4 points from 9.00 to 12.00 m/s; 2 slower than the minimum-power speed' in text
     assert 'Model: **piecewise** — the branch fits fly 90 %.' in text
+    assert 'Polynomial degrees: **at most 5** — degree cap 5: it flies more of them.' in text
     assert '| 10.0 | 10.10 | 15.00 | 15.30 | 1.020 | 6000 | pass |' in text
     assert '| 13.0 | 13.00 | 20.00 | 22.00 | 1.100 | 6000 | FAIL |' in text
     assert 'the search found nothing level' in text

@@ -70,6 +70,7 @@ def _run_analyze(args: argparse.Namespace) -> int:
               f"dihedral amplitude {b['median_dihedral_amplitude_deg']:.0f} deg, period "
               f"{b['median_period_s']:.2f} s")
     print(f"model: {s['model_choice']['chosen']} ({s['model_choice']['reason']})")
+    print(s['degree_cap']['reason'])
     print(f"{s['n_points']} Pareto points, {s['speed_min_mps']:.2f}-{s['speed_max_mps']:.2f} "
           f"m/s, minimum {s['min_power_w']:.2f} W at {s['min_power_speed_mps']:.2f} m/s "
           f"(paper 24 W at 10.7 m/s); wrote {args.out}")
