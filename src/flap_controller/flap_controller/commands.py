@@ -82,7 +82,7 @@ def _fly(args: argparse.Namespace) -> int:
                           schedule=steps, duration_s=duration, domain_id=_domains(1)[0],
                           **common)  # type: ignore[arg-type]
         bag = run_flights([spec], 1)[0]
-        rc = analyze_schedule(bag, out, args.window, args.band, steps)
+        rc = analyze_schedule(bag, out, args.window, args.band, steps, duration, spec.note)
         if spec.note:
             print(f'note: {spec.note}')
         return rc
@@ -108,11 +108,13 @@ def _fly(args: argparse.Namespace) -> int:
 
 
 def analyze_schedule(bag: Path, out: Path, window_s: float, band: float,
-                     steps: list[tuple[float, float]] | None = None) -> int:
-    """Transitions table and Fig. 4 of one schedule flight."""
+                     steps: list[tuple[float, float]] | None = None,
+                     duration_s: float | None = None, note: str = '') -> int:
+    """Transitions table and Fig. 4 of one schedule flight (``duration_s``: how long it was
+    meant to fly, so that an early end shows; ``note``: why it ended, if it did)."""
     series = analysis.load_flight(bag)
-    rows = analysis.step_rows(series, window_s, band, steps)
-    analysis.write_step_table(rows, out, band)
+    rows = analysis.step_rows(series, window_s, band, steps, duration_s)
+    analysis.write_step_table(rows, out, band, note)
     analysis.plot_transitions(series, rows, out / 'transitions.png')
     print((out / 'transitions.md').read_text(), end='')
     return 0
@@ -125,7 +127,7 @@ def cmd_bag_analyze(args: argparse.Namespace) -> int:
     steps = parse_schedule(args.schedule) if args.schedule else None
     commands = steps or analysis.dedupe_commands(series.desired)
     if len(commands) > 1:
-        return analyze_schedule(Path(args.bag), out, args.window, args.band, steps)
+        return analyze_schedule(Path(args.bag), out, args.window, args.band, steps, args.end)
     desired = args.desired if args.desired is not None else (
         commands[0][1] if commands else None)
     if desired is None:

@@ -181,6 +181,31 @@ def test_step_rows_settling_and_error(tmp_path):
     assert '15.39' in md  # the paper's number side by side
 
 
+def test_a_step_the_flight_did_not_finish_is_not_measured(tmp_path):
+    # three steps of 20 s planned (60 s), the recording stops at 47 s (a guard tripped)
+    t = np.arange(0.0, 47.0, 0.01)
+    v = np.where(t < 20.0, 11.0, np.where(t < 40.0, 15.0, 8.0))
+    s = _series(t, v, desired=[(0.0, 11.0), (20.0, 15.0), (40.0, 8.0)])
+    schedule = [(0.0, 11.0), (20.0, 15.0), (40.0, 8.0), (60.0, 20.0)]
+    rows = analysis.step_rows(s, 5.0, 0.05, schedule, t_end_s=80.0)
+    assert [r.complete for r in rows] == [True, True, False, False]
+    assert rows[1].last_error_pct < 1.0 and rows[1].settling_time_s < 5.0
+    for r in rows[2:]:
+        assert all(math.isnan(x) for x in (r.mean_mps, r.abs_error_pct, r.settling_time_s,
+                                            r.residual_ptp_mps, r.last_error_pct))
+    assert math.isfinite(rows[2].step_altitude_change_m)  # 40-47 s were flown
+    assert math.isnan(rows[3].step_altitude_change_m)     # 60 s never came
+    # without the nominal end the last step would end with the recording: 8 m/s "met"
+    loose = analysis.step_rows(s, 5.0, 0.05, schedule[:3])
+    assert loose[2].complete and loose[2].last_error_pct < 1.0
+    analysis.write_step_table(rows, tmp_path, ended='|pitch| above the limit at t=47.0 s')
+    md = (tmp_path / 'transitions.md').read_text()
+    assert ('**The flight ended before the schedule did** (|pitch| above the limit at t=47.0 s)'
+            ': the steps from 40.0 s on are not measured') in md
+    csv_text = (tmp_path / 'transitions.csv').read_text()
+    assert 'nan' not in csv_text.lower() and csv_text.count('False') == 2
+
+
 def test_split_bag_writer_roundtrip(tmp_path):
     ts = make_typestore()
     from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__Float64 as F

@@ -26,6 +26,13 @@ def _na(value: float, digits: int = 2) -> str:
     return fmt(value, digits, missing='n/a')
 
 
+def _step_verdict(ok: bool, complete: str | None) -> str:
+    """A step's 'meets targets' cell: an incomplete step (the flight ended) says so."""
+    if complete == 'False':
+        return 'no: the flight ended before this step did'
+    return 'yes' if ok else 'no'
+
+
 def transitions_section(lines: list[str], out: Path, root: Path) -> None:
     """Per-step metrics of the schedule, open and closed loop side by side, and the figures."""
     runs = [(name, read_csv(root / name / 'transitions.csv'))
@@ -56,7 +63,7 @@ def transitions_section(lines: list[str], out: Path, root: Path) -> None:
                          f"| {_na(number(r.get('desired_mps')), 1)} | {_na(settle, 1)} "
                          f"| {_na(ptp)} | {_na(err, 1)} "
                          f"| {_na(number(r.get('step_altitude_change_m')), 1)} "
-                         f"| {'yes' if ok else 'no'} |")
+                         f"| {_step_verdict(ok, r.get('complete'))} |")
     lines.append('')
     for name, rows in runs:
         excursion = number(rows[0].get('max_altitude_excursion_m'))

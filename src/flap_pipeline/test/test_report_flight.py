@@ -37,3 +37,13 @@ def test_report_shows_step_metrics_and_memory_table(tmp_path):
     assert '| open | 11 | 2.4 / -17.7 | 0.1 / 0.3 | 2.4 / -10.4 |' in text
     assert (tmp_path / 'memory' / 'memory.png').stat().st_size > 0
     assert '](memory/memory.png)' in text
+
+
+def test_a_step_the_flight_did_not_finish_says_so(tmp_path):
+    _write(tmp_path / 'transitions_closed' / 'transitions.csv', [*STEP_HEADER, 'complete'],
+           [[0, 11, 11.0, 0.1, 4.8, -0.8, 0.01, 0.2, -0.8, 9.8, True],
+            [20, 15, 'n/a', 'n/a', 'n/a', 'n/a', 'n/a', 'n/a', 9.8, 9.8, False]])
+    text = write_report(tmp_path).read_text()
+    assert ('| closed (phugoid) | 20.0 | 15.0 | n/a | n/a | n/a | 9.8 | no: the flight ended '
+            'before this step did |') in text
+    assert '| closed (phugoid) | 0.0 | 11.0 | 4.8 | 0.01 | 0.2 | -0.8 | yes |' in text

@@ -192,11 +192,25 @@ class StepRow:
     last_error_pct: float = math.nan
     step_altitude_change_m: float = math.nan
     max_altitude_excursion_m: float = math.nan
+    #: False when the flight ended (a guard tripped) before the step did: its metrics are NaN.
+    complete: bool = True
+
+
+#: How far before a step's end (s) the recorded flight may stop and the step still count whole.
+COMPLETE_TOLERANCE_S = 0.05
 
 
 def step_rows(series: FlightSeries, window_s: float, band: float = 0.05,
-              steps: Sequence[tuple[float, float]] | None = None) -> list[StepRow]:
-    """Per-step metrics of a flight with in-flight speed changes (see the module doc)."""
+              steps: Sequence[tuple[float, float]] | None = None,
+              t_end_s: float | None = None) -> list[StepRow]:
+    """Per-step metrics of a flight with in-flight speed changes (see the module doc).
+
+    ``t_end_s`` is the flight's nominal duration (the last step's end); without it the last
+    step ends where the recording does. A step the recording stops before (a guard tripped)
+    is not measured: its row has ``complete`` False and NaN metrics, but for the altitude
+    change over what was flown of it; a mean or settling time over part of a step would
+    describe a step that never ended.
+    """
     schedule = list(steps) if steps is not None else dedupe_commands(series.desired)
     if not schedule:
         raise ValueError('no desired_speed commands in the bag (pass the schedule)')
@@ -207,10 +221,20 @@ def step_rows(series: FlightSeries, window_s: float, band: float = 0.05,
     z_start = float(np.interp(t_first, series.t_s, series.z_m))
     after = series.t_s >= t_first
     excursion = float(np.max(np.abs(series.z_m[after] - z_start))) if after.any() else math.nan
+    nominal_last = t_last if t_end_s is None else float(t_end_s)
     for i, (t_cmd, v_des) in enumerate(schedule):
-        t_end = schedule[i + 1][0] if i + 1 < len(schedule) else t_last
-        t_end = min(t_end, t_last)
-        if t_end <= t_cmd:
+        t_end_nominal = schedule[i + 1][0] if i + 1 < len(schedule) else nominal_last
+        t_end = min(t_end_nominal, t_last)
+        if t_end_nominal <= t_cmd:
+            continue
+        if t_last < t_end_nominal - COMPLETE_TOLERANCE_S:
+            dz = math.nan
+            if t_end > t_cmd:
+                z0, z1 = np.interp([max(t_cmd, float(series.t_s[0])), t_end], series.t_s,
+                                   series.z_m)
+                dz = float(z1 - z0)
+            rows.append(StepRow(t_cmd, v_des, math.nan, math.nan, math.nan, math.nan,
+                                math.nan, math.nan, dz, excursion, complete=False))
             continue
         stats = window_stats(series, t_end, window_s, t_min_s=t_cmd)
         mean = stats.mean_mps
@@ -250,6 +274,10 @@ def _fmt(v: float, digits: int = 2) -> str:
     return f'{v:.{digits}f}' if math.isfinite(v) else 'n/a'
 
 
+def _pct(v: float) -> str:
+    return f'{v:.1f} %' if math.isfinite(v) else 'n/a'
+
+
 def write_speed_table(rows: Sequence[SpeedRow], out_dir: str | Path) -> tuple[Path, Path]:
     """Write speed_table.csv and speed_table.md (paper's numbers side by side)."""
     out = Path(out_dir)
@@ -277,14 +305,15 @@ def write_speed_table(rows: Sequence[SpeedRow], out_dir: str | Path) -> tuple[Pa
 
 
 def write_step_table(rows: Sequence[StepRow], out_dir: str | Path,
-                     band: float = 0.05) -> tuple[Path, Path]:
-    """Write transitions.csv and transitions.md."""
+                     band: float = 0.05, ended: str = '') -> tuple[Path, Path]:
+    """Write transitions.csv and transitions.md; ``ended`` says how an early end came about
+    (the flight's note), written beside the table when a step is incomplete."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     csv_path, md_path = out / 'transitions.csv', out / 'transitions.md'
     header = ['t_command_s', 'desired_mps', 'mean_mps', 'abs_error_pct', 'settling_time_s',
               'altitude_change_m', 'residual_ptp_mps', 'last_error_pct',
-              'step_altitude_change_m', 'max_altitude_excursion_m']
+              'step_altitude_change_m', 'max_altitude_excursion_m', 'complete']
     with csv_path.open('w', newline='') as fh:
         w = csv.writer(fh)
         w.writerow(header)
@@ -293,7 +322,7 @@ def write_step_table(rows: Sequence[StepRow], out_dir: str | Path,
                         _fmt(r.abs_error_pct, 2), _fmt(r.settling_time_s, 2),
                         _fmt(r.altitude_change_m, 3), _fmt(r.residual_ptp_mps, 3),
                         _fmt(r.last_error_pct, 2), _fmt(r.step_altitude_change_m, 3),
-                        _fmt(r.max_altitude_excursion_m, 3)])
+                        _fmt(r.max_altitude_excursion_m, 3), r.complete])
     excursion = rows[0].max_altitude_excursion_m if rows else math.nan
     lines = [f'Settling: the wingbeat-averaged speed stays within +-{band * 100:g} % of the '
              "desired speed to the step's end (n/a: never). Residual peak-to-peak and last "
@@ -302,11 +331,17 @@ def write_step_table(rows: Sequence[StepRow], out_dir: str | Path,
              '| t command (s) | desired (m/s) | mean (m/s) | abs. error | settling (s) '
              '| residual p-p (m/s) | last 5 s error | altitude change over the step (m) |',
              '| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |']
+    if not all(r.complete for r in rows):
+        first = next(r for r in rows if not r.complete)
+        lines[2:2] = [f'**The flight ended before the schedule did**'
+                      f"{' (' + ended + ')' if ended else ''}: the steps from "
+                      f'{_fmt(first.t_command_s, 1)} s on are not measured (n/a; the altitude '
+                      'change is over what was flown of them).', '']
     for r in rows:
         lines.append(f'| {_fmt(r.t_command_s, 1)} | {_fmt(r.desired_mps, 1)} | '
-                     f'{_fmt(r.mean_mps)} | {_fmt(r.abs_error_pct, 1)} % | '
+                     f'{_fmt(r.mean_mps)} | {_pct(r.abs_error_pct)} | '
                      f'{_fmt(r.settling_time_s, 1)} | {_fmt(r.residual_ptp_mps)} | '
-                     f'{_fmt(r.last_error_pct, 1)} % | {_fmt(r.step_altitude_change_m)} |')
+                     f'{_pct(r.last_error_pct)} | {_fmt(r.step_altitude_change_m)} |')
     md_path.write_text('\n'.join(lines) + '\n', encoding='utf-8')
     return csv_path, md_path
 
