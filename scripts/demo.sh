@@ -107,10 +107,12 @@ run_stage "$OUT/analysis" "$(stamp "$OUT/extend/.stamp")" \
   $FLAP analyze "$RUNS" "$OUT/extend" --out "$OUT/analysis"
 
 # 3b. the paper's single-objective baseline at fixed speeds: the evaluations NSGA-II spent, shared
-#     by the targets
-run_stage "$OUT/baseline" "$(stamp "$OUT/analysis/.stamp")" \
-  "baseline: single-objective GA at fixed target speeds, NSGA-II's evaluations shared" \
-  $FLAP baseline --targets "$SPEEDS" --front "$OUT/analysis" --out "$OUT/baseline"
+#     by the targets. The paper's protocol spent 3 million, which shared would be another 5 h
+#     here; its baseline gets a fixed 12,000 per target instead, and the report gives the count
+if [ "$MODE" = paper ]; then BASELINE_BUDGET=(--evaluations 12000); else BASELINE_BUDGET=(); fi
+run_stage "$OUT/baseline" "$(stamp "$OUT/analysis/.stamp" <(echo "${BASELINE_BUDGET[@]}"))" \
+  "baseline: single-objective GA at fixed target speeds ${BASELINE_BUDGET[*]:-(the evaluations NSGA-II spent, shared)}" \
+  $FLAP baseline --targets "$SPEEDS" --front "$OUT/analysis" "${BASELINE_BUDGET[@]}" --out "$OUT/baseline"
 
 # 3c. front check: longer independent minimum-power searches at a few speeds, against the front
 run_stage "$OUT/front_check" "$(stamp "$OUT/analysis/.stamp" <(echo "$CHECK_SPEEDS"))" \

@@ -81,6 +81,9 @@ def test_paper_mode_from_a_fresh_state_publishes_the_runs_and_works_from_them(tm
     assert reports[-1][reports[-1].index('--published') + 1] == pub
     assert reports[-1][reports[-1].index('--out') + 1] == f'{pub}/REPORT.md'
     assert len(list((tmp_path / 'pub').glob('*/run*/evaluations.json'))) == 6
+    # 3 million evaluations shared would be another 5 h: the paper's baseline has a fixed budget
+    base = _first(calls, 'baseline')
+    assert base[base.index('--evaluations') + 1] == '12000'
 
 
 def test_paper_mode_runs_from_published_runs_alone(tmp_path):
@@ -105,6 +108,7 @@ def test_demo_mode_seeds_min_speed_with_the_families_and_skips_what_is_up_to_dat
     assert opt[opt.index('--seed-gaits') + 1] == f'{out}/families/families.csv'
     assert opt[opt.index('--seed-experiments') + 1] == 'min_speed'
     assert _first(calls, 'extend')[1] == f'{out}/optimize'
+    assert '--evaluations' not in _first(calls, 'baseline')  # the evaluations NSGA-II spent
     memory = [c for c in calls if c[0] == 'memory']
     assert len(memory) == 2 and '--closed-loop' in memory[1]
     assert all('--published' not in c for c in calls if c[0] == 'report')
