@@ -228,11 +228,7 @@ def step_rows(series: FlightSeries, window_s: float, band: float = 0.05,
         if t_end_nominal <= t_cmd:
             continue
         if t_last < t_end_nominal - COMPLETE_TOLERANCE_S:
-            dz = math.nan
-            if t_end > t_cmd:
-                z0, z1 = np.interp([max(t_cmd, float(series.t_s[0])), t_end], series.t_s,
-                                   series.z_m)
-                dz = float(z1 - z0)
+            dz = _altitude_change(series, t_cmd, t_end) if t_end > t_cmd else math.nan
             rows.append(StepRow(t_cmd, v_des, math.nan, math.nan, math.nan, math.nan,
                                 math.nan, math.nan, dz, excursion, complete=False))
             continue
@@ -253,10 +249,15 @@ def step_rows(series: FlightSeries, window_s: float, band: float = 0.05,
         tail = (series.t_s >= last.t_start_s) & (series.t_s <= t_end) & np.isfinite(avg)
         ptp = float(np.ptp(avg[tail])) if tail.sum() >= 2 else math.nan
         last_err = abs(last.mean_mps - v_des) / v_des * 100.0
-        z0, z1 = np.interp([max(t_cmd, float(series.t_s[0])), t_end], series.t_s, series.z_m)
         rows.append(StepRow(t_cmd, v_des, mean, err, settle, stats.altitude_change_m, ptp,
-                            last_err, float(z1 - z0), excursion))
+                            last_err, _altitude_change(series, t_cmd, t_end), excursion))
     return rows
+
+
+def _altitude_change(series: FlightSeries, t0_s: float, t1_s: float) -> float:
+    """Altitude gained (m) from ``t0_s`` (or the recording's start, if later) to ``t1_s``."""
+    z0, z1 = np.interp([max(t0_s, float(series.t_s[0])), t1_s], series.t_s, series.z_m)
+    return float(z1 - z0)
 
 
 def dedupe_commands(desired: list[tuple[float, float]]) -> list[tuple[float, float]]:
