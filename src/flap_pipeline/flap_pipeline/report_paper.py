@@ -570,7 +570,10 @@ def paper_scale_section(lines: list[str], out: Path, root: Path, published: Path
               'hypervolume history, run.json and the evaluation counts; the full archives '
               'stay in `results/`). *Distinct* evaluations are the rows of `archive.csv` whose '
               'eight gene values are equal as written (exact float equality). The paper '
-              f'counts about {PAPER_DISTINCT_PER_RUN:,} different evaluations per run.', '']
+              f'counts about {PAPER_DISTINCT_PER_RUN:,} different evaluations per run; here '
+              'NSGA-II regenerates an offspring equal to a member of the population or to '
+              "another offspring before it is evaluated (pymoo's `eliminate_duplicates=True`), "
+              'so on these continuous genes nearly every evaluation is of a new gait.', '']
     _runs_table(lines, runs)
     total = sum(r.total or 0 for r in runs)
     distinct = [r.distinct for r in runs]
