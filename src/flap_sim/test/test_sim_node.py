@@ -135,6 +135,10 @@ class Instance:
                               forget=client.remove_pending_request)
 
     def reset(self, speed: float = 0.0):
+        """Reset the sim; what was received before is dropped first (a state stamped 0.05 s
+        left over from an earlier test's flight would otherwise pass for this flight's)."""
+        for received in (self.states, self.joints, self.odoms):
+            received.clear()
         return self.call(self.reset_client, ResetSimulation.Request(initial_speed=speed),
                          tries=10)
 
@@ -725,12 +729,15 @@ def test_disturb_service_applies_a_gust_and_refuses_bad_values(lock):
         assert lock.call(client, Disturb.Request(), tries=10).success  # all zero: a no-op
         assert lock.call(lock.step_client, StepSimulation.Request(steps=10)).success
         before = lock.wait_state_at(0.05)
-        lock.states.clear()
         res = lock.call(client, Disturb.Request(headwind_mps=2.0, pitch_rate_kick_radps=0.5))
         assert res.success, res.message
         assert res.sim_time == pytest.approx(0.05)
-        assert wait_until(lambda: any(abs(stamp_s(m) - 0.05) < 5e-7 for m in lock.states), 30)
-        after = next(m for m in lock.states if abs(stamp_s(m) - 0.05) < 5e-7)
+
+        def disturbed() -> list[FlightState]:  # the state republished at 0.05 s after the gust
+            return [m for m in list(lock.states) if abs(stamp_s(m) - 0.05) < 5e-7
+                    and m.vx != before.vx]
+        assert wait_until(lambda: bool(disturbed()), 30), 'no state changed by the gust'
+        after = disturbed()[0]
         assert after.vx == pytest.approx(before.vx + 2.0)
         assert after.pitch_rate == pytest.approx(before.pitch_rate + 0.5)
         assert after.vz == before.vz and after.z == before.z
