@@ -74,6 +74,22 @@ def test_closed_loop_recovers_from_a_gust_open_loop_does_not(demo_model):
     assert closed[1] < open_[1], results
 
 
+def test_a_new_desired_speed_changes_the_gait_only_after_what_the_node_has_streamed(demo_model):
+    """The node never changes what it has streamed (about one 0.5 s horizon ahead), so the
+    in-process flight must not switch sooner: with the change 0.05 s after the command the demo's
+    schedule completed in process while the same model crashed through the nodes."""
+    switched = {}
+    for delay in (None, 0.05):
+        s = fly_schedule(demo_model, [(0.0, 13.0), (1.0, 15.0)], 3.0, initial_speed_mps=13.0,
+                         loop=False, command_delay_s=delay)
+        assert len(s.periods) == 2, s.periods  # the 15 m/s gait has another period
+        switched[delay] = s.periods[1][0]
+    assert switched[None] >= 1.0 + 0.5, switched  # the default: one horizon after the command
+    assert switched[0.05] < 1.0 + 0.5, switched
+    with pytest.raises(ValueError, match=r'command_delay_s=0.01 outside the allowed range'):
+        fly_schedule(demo_model, [(0.0, 13.0)], 1.0, command_delay_s=0.01)
+
+
 def test_step_metrics_residual_and_settling_to_desired():
     t = np.arange(0.0, 40.0, 0.01)
     v = np.where(t < 20.0, 11.0, 15.0 + np.cos(2 * np.pi * (t - 40.0) / 5.0))  # ends at a peak

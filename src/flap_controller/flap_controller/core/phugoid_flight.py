@@ -5,9 +5,13 @@
 schedule the way the ``controller`` node does: gait changes of the desired speed through the
 zero-dihedral switch (and a piecewise model's edge), and, with ``loop=True``, the phugoid loop
 of ``core/phugoid.py`` once per wingbeat, its decisions flown ``delay`` beats later (the node
-never changes what it has streamed). Disturbances are applied between steps as the node's
-``disturb`` service does. Used to choose and check the gains (far faster than real time) and by
-the tests; the result is a ``FlightSeries`` for ``core/analysis.py``.
+never changes what it has streamed). For the same reason a new desired speed's gait change
+starts where the node's stream ends, about one horizon (0.5 s) after the command, not at once:
+with the command taking effect 0.05 s after it, as this module first had it, the demo's
+schedule completed here while the same model crashed through the nodes (docs/results.md).
+Disturbances are applied between steps as the node's ``disturb`` service does. Used to choose
+and check the gains (far faster than real time) and by the tests; the result is a
+``FlightSeries`` for ``core/analysis.py``.
 """
 
 from __future__ import annotations
@@ -145,12 +149,20 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
                  disturbances: Sequence[Disturbance] = (), cache: DesignCache | None = None,
                  max_input_rad: float = 0.02, zero_threshold_rad: float = math.radians(2.0),
                  min_hold_s: float = 0.05, ramp_dwell_s: float = 2.0,
-                 lead_s: float = 0.05, horizon_s: float = 0.5) -> FlightSeries:
+                 lead_s: float = 0.05, horizon_s: float = 0.5,
+                 command_delay_s: float | None = None) -> FlightSeries:
     """Fly ``schedule`` ((t_s, desired m/s), first at 0) for ``duration_s`` on the simulator.
 
     ``model`` is a gait model (``load_gait_model``). Returns the flight's series (one sample a
     step; ``periods`` from the gaits flown, ``desired`` from the schedule).
+    ``command_delay_s``: how long after a command (a new desired speed, a ramp step) its gait
+    change may start; None: ``horizon_s``, the end of what the node has streamed by then
+    (``lead_s`` is the node's own lead, which the loop's design delay counts).
     """
+    delay_s = horizon_s if command_delay_s is None else float(command_delay_s)
+    if not (math.isfinite(delay_s) and lead_s <= delay_s <= 10.0):
+        raise ValueError(f'command_delay_s={delay_s!r} outside the allowed range '
+                         f'[lead_s={lead_s:g}, 10] s')
     cache = cache or DesignCache(horizon_s=horizon_s, lead_s=lead_s)
     sim = Simulator()
     sim.reset(initial_speed_mps)
@@ -173,7 +185,7 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
             if kind == 'speed':
                 desired, _ = model.clamp_speed(value)  # type: ignore[attr-defined]
                 target = plan.desire(desired)
-                switcher.command(model.kinematics(target), t + lead_s)  # type: ignore
+                switcher.command(model.kinematics(target), t + delay_s)  # type: ignore
                 runner.new_desired(desired)
             elif isinstance(value, Disturbance):
                 _disturb(sim, value)
@@ -181,7 +193,7 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
         step = plan.tick(t, switcher.segments[-1].t_start_s if flying else None,
                          float(switcher.active_genes(t)[1]))
         if step is not None:
-            switcher.command(model.kinematics(step.speed_mps), t + lead_s)  # type: ignore
+            switcher.command(model.kinematics(step.speed_mps), t + delay_s)  # type: ignore
             runner.new_desired(runner.desired_mps or v0)
         period = float(switcher.target_genes[1])
         nxt = (math.floor(t / period + 0.5 * dt / period) + 1) * period
