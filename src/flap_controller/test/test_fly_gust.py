@@ -56,8 +56,8 @@ def test_closed_loop_recovers_from_a_gust_through_the_nodes_open_loop_does_not(
     for spec, bag in zip(specs, bags, strict=True):
         # the gust was applied, exactly at its time: the state there before and after it
         states = states_at(bag, GUST.t_s)
+        assert len(states) >= 2, (spec.name, states)  # the bag holds the gust's samples
         before, after = min(states), max(states)  # (the headwind adds to vx)
-        assert len(states) >= 2, (spec.name, states)
         assert after[0] - before[0] == pytest.approx(GUST.headwind_mps, abs=1e-6), spec.name
         assert after[1] - before[1] == pytest.approx(GUST.pitch_rate_kick_radps, abs=1e-6)
         [row] = json.loads((spec.out_dir / DISTURBANCES_FILE).read_text())
