@@ -145,12 +145,14 @@ class Instance:
     def latest_time(self) -> float:
         return stamp_s(self.states[-1]) if self.states else -1.0
 
+    def states_at(self, t_s: float) -> list[FlightState]:
+        """The states received so far stamped ``t_s``, in arrival order."""
+        return [m for m in list(self.states) if abs(stamp_s(m) - t_s) < 5e-7]
+
     def wait_state_at(self, t_s: float, timeout_s: float = 30.0) -> FlightState:
-        def found():
-            return any(abs(stamp_s(m) - t_s) < 5e-7 for m in list(self.states))
-        assert wait_until(found, timeout_s), f'{self.ns}: no state at t={t_s}, latest ' \
-            f'{self.latest_time()}'
-        return next(m for m in reversed(list(self.states)) if abs(stamp_s(m) - t_s) < 5e-7)
+        assert wait_until(lambda: bool(self.states_at(t_s)), timeout_s), \
+            f'{self.ns}: no state at t={t_s}, latest {self.latest_time()}'
+        return self.states_at(t_s)[-1]
 
     def evaluate(self, genes, protocol, timeout_s: float = 180.0):
         goal = EvaluateKinematics.Goal(
@@ -734,8 +736,7 @@ def test_disturb_service_applies_a_gust_and_refuses_bad_values(lock):
         assert res.sim_time == pytest.approx(0.05)
 
         def disturbed() -> list[FlightState]:  # the state republished at 0.05 s after the gust
-            return [m for m in list(lock.states) if abs(stamp_s(m) - 0.05) < 5e-7
-                    and m.vx != before.vx]
+            return [m for m in lock.states_at(0.05) if m.vx != before.vx]
         assert wait_until(lambda: bool(disturbed()), 30), 'no state changed by the gust'
         after = disturbed()[0]
         assert after.vx == pytest.approx(before.vx + 2.0)
