@@ -33,6 +33,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 
+from flap_controller.core import analysis
 from flap_msgs.msg import FlightState
 from flap_msgs.srv import Disturb, ResetSimulation
 from flap_sim.orchestrator import (
@@ -368,6 +369,14 @@ class Flight:
             self._write_disturbances()
         if not wait_until(lambda: (self.spec.bag / 'metadata.yaml').exists(), 5.0):
             raise RuntimeError(f'no bag written at {self.spec.bag}')
+        # every analysis reads the state from the bag: a flight whose bag lacks part of it
+        # fails here, loudly, instead of giving tables of a shorter or broken flight
+        gaps = analysis.state_gaps(self.spec.bag, self.t_sim_s)
+        if gaps:
+            where = ', '.join(f'{a:.3f}-{b:.3f} s' for a, b in gaps[:5])
+            raise RuntimeError(f'flight {self.spec.name}: the bag {self.spec.bag} lacks '
+                               f'/flight_state samples between {where} (flown to '
+                               f'{self.t_sim_s:.2f} s): the recording is incomplete')
         return self.spec.bag
 
     def _start_sim(self) -> None:

@@ -6,15 +6,18 @@ often, so a SIGKILL loses at most that much), ``discovery_period_s``. Types are 
 the graph (``get_topic_names_and_types``); definitions come from rosbags' Jazzy typestore plus the
 installed flap_msgs ``.msg`` files, and are embedded in the bag. Subscriptions are raw
 (``raw=True``): the CDR bytes are written unchanged, stamped with the node clock (simulation
-time under ``use_sim_time``). SIGINT/SIGTERM close the bag cleanly.
+time under ``use_sim_time``), into deep histories (``SUBSCRIPTION_DEPTH``). SIGINT/SIGTERM
+close the bag cleanly, after writing what has been received (``drain``).
 """
 
 from __future__ import annotations
 
 import atexit
 import importlib
+import time
 
 from rclpy.clock import Clock, ClockType
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -24,6 +27,17 @@ from flap_controller.node_params import declare_config
 from flap_sim.ros_util import run_node
 
 IGNORED = ('/rosout', '/parameter_events')
+#: Each subscription's history. A recorder falls behind a lockstep sim (its state at 30-40x
+#: real time, ~7000 messages/s, more than this Python writer takes on a shared core: measured
+#: up to 9.6 s of sim time behind); a shallow history then drops the oldest unread messages
+#: (with 1000, a 26 s flight lost 5 s of /flight_state and /odom). 100,000 holds a 1000 s
+#: flight of 100 Hz state; the memory is spent only while the recorder is behind.
+SUBSCRIPTION_DEPTH = 100_000
+#: At shutdown the recorder writes what it has received and not yet taken (a recorder behind
+#: its publishers would otherwise lose its tail): until nothing arrives for DRAIN_QUIET_S, at
+#: most DRAIN_LIMIT_S (the orchestrator escalates to SIGTERM after 10 s).
+DRAIN_QUIET_S = 0.25
+DRAIN_LIMIT_S = 8.0
 
 
 def message_class(msgtype: str) -> type:
@@ -91,7 +105,7 @@ class RecorderNode(Node):
         best_effort = any(
             i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos)
         return QoSProfile(
-            depth=1000,
+            depth=SUBSCRIPTION_DEPTH,
             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
             reliability=ReliabilityPolicy.BEST_EFFORT if best_effort
             else ReliabilityPolicy.RELIABLE)
@@ -99,6 +113,20 @@ class RecorderNode(Node):
     def _on_message(self, topic: str, data: bytes) -> None:
         self.writer.write(topic, self.get_clock().now().nanoseconds, data)
         self.count += 1
+
+    def drain(self, executor: Executor) -> None:
+        """Write the messages received and not yet taken (``run_node`` calls this once the
+        node is asked to stop, before ``destroy_node``)."""
+        start = quiet_since = time.monotonic()
+        count = self.count
+        while (time.monotonic() - quiet_since < DRAIN_QUIET_S
+               and time.monotonic() - start < DRAIN_LIMIT_S):
+            executor.spin_once(timeout_sec=0.05)
+            if self.count != count:
+                count, quiet_since = self.count, time.monotonic()
+        if time.monotonic() - start >= DRAIN_LIMIT_S:
+            self.get_logger().warning(
+                f'still receiving after {DRAIN_LIMIT_S:g} s of draining: closing the bag')
 
     def destroy_node(self) -> None:
         """Close the bag (flush the last file, final metadata.yaml), then destroy."""

@@ -206,6 +206,18 @@ def test_a_step_the_flight_did_not_finish_is_not_measured(tmp_path):
     assert 'nan' not in csv_text.lower() and csv_text.count('False') == 2
 
 
+def test_stamp_gaps_finds_a_missing_stretch_and_a_missing_tail():
+    t = np.round(np.arange(1, 2601) * 0.01, 2)  # a 26 s flight of 100 Hz state
+    with_pause = np.sort(np.append(t, 8.0))  # the sim publishes again where it paused
+    assert analysis.stamp_gaps(with_pause, 26.0) == []
+    holed = np.concatenate([t[:1102], t[1601:]])  # 11.03-16.01 s lost (as in a CI bag)
+    assert analysis.stamp_gaps(holed, 26.0) == [(11.02, 16.02)]
+    assert analysis.stamp_gaps(t[:2202], 26.0) == [(22.02, 26.0)]  # the tail lost
+    assert analysis.stamp_gaps(t[:2202], 22.02) == []  # a flight that ended there
+    gaps = analysis.stamp_gaps(t[:1], 26.0)
+    assert len(gaps) == 1 and np.isnan(gaps[0][0]) and gaps[0][1] == 26.0
+
+
 def test_split_bag_writer_roundtrip(tmp_path):
     ts = make_typestore()
     from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__Float64 as F

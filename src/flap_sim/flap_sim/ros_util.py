@@ -149,7 +149,8 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     left unclosed (CI: a flight bag with no messages). Here SIGINT/SIGTERM only set a flag and
     wake the executor (``stop_on_signals``); the spin loop ends between callbacks, then the
     executor is shut down, the node destroyed (the recorder closes its bag) and the context
-    shut down, in that order. A second signal during the cleanup is ignored.
+    shut down, in that order. A node with a ``drain(executor)`` method is given the executor
+    first, to finish what is queued for it. A second signal during the cleanup is ignored.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     wake: list[Any] = []
@@ -176,6 +177,9 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
             code = 2
         finally:
             wake.clear()
+            drain = getattr(node, 'drain', None)
+            if executor is not None and callable(drain) and rclpy.ok():
+                drain(executor)  # the node's queued work first (the recorder: what it received)
             if executor is not None:
                 executor.shutdown()
             if node is not None:

@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 from nav_msgs.msg import Odometry
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
@@ -64,6 +65,8 @@ from flap_sim.sim_services import MAX_STEP_SERVICE_STEPS, SimParameters, SimServ
 
 TICK_WALL_BUDGET_S = 0.05
 STATE_DEPTH = 2000
+#: At shutdown, how long the state publishers wait for their subscribers' acknowledgements, s.
+ACK_WAIT_S = 5.0
 SERVICE_QOS = QoSProfile(depth=100)
 __all__ = ['MAX_STEP_SERVICE_STEPS', 'SimNode', 'main']
 
@@ -275,8 +278,20 @@ class SimNode(SimParameters, SimServices, Node):
         return CancelResponse.ACCEPT
 
     def destroy_node(self) -> None:
-        """Stop the evaluation worker (a running batch is abandoned), then the node."""
+        """Stop the evaluation worker (a running batch is abandoned), wait (up to
+        ``ACK_WAIT_S``) until every reliable subscriber has acknowledged the state published,
+        then destroy the node: a recorder stopped after the sim still gets the last samples,
+        whose repair after a transport loss needs the writer alive."""
         self.eval_pool.shutdown(wait=False, cancel_futures=True)
+        deadline = time.monotonic() + ACK_WAIT_S
+        for pub in (self.pub_state, self.pub_odom, self.pub_joints):
+            if pub is None:
+                continue
+            left = max(0.0, deadline - time.monotonic())
+            if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                self.get_logger().warning(
+                    f'{pub.topic_name}: not acknowledged by every subscriber within '
+                    f'{ACK_WAIT_S:g} s of the shutdown')
         super().destroy_node()
 
     async def execute_callback(self, goal_handle: Any) -> EvaluateKinematics.Result:

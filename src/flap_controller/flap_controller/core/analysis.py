@@ -115,6 +115,29 @@ class WindowStats:
     altitude_change_m: float
 
 
+def state_gaps(path: str | Path, end_s: float, topic: str = '/flight_state'
+               ) -> list[tuple[float, float]]:
+    """``stamp_gaps`` of the header stamps of the bag's ``topic``."""
+    stamps = [_stamp_s(m.header.stamp) for _, _, _, m in read_messages(path, (topic,))]
+    return stamp_gaps(np.array(stamps, dtype=np.float64), end_s)
+
+
+def stamp_gaps(t_s: np.ndarray, end_s: float) -> list[tuple[float, float]]:
+    """The stretches of time a periodic series lacks, as (last stamp before, first after):
+    where consecutive stamps are more than 1.5 periods apart (the period is the median of the
+    positive steps), and a tail that ends more than that before ``end_s`` (the second value is
+    then ``end_s``). Fewer than two distinct stamps are one gap, ``(nan, end_s)``."""
+    steps = np.diff(t_s)
+    positive = steps[steps > 1e-9]
+    if positive.size == 0:
+        return [(math.nan, float(end_s))]
+    limit = 1.5 * float(np.median(positive))
+    gaps = [(float(t_s[i]), float(t_s[i + 1])) for i in np.nonzero(steps > limit)[0]]
+    if end_s - float(t_s.max()) > limit:
+        gaps.append((float(t_s.max()), float(end_s)))
+    return gaps
+
+
 def window_stats(series: FlightSeries, t_end_s: float, window_s: float,
                  t_min_s: float = -math.inf) -> WindowStats:
     """Mean speed and altitude change over the last ``window_s`` before ``t_end_s``."""
