@@ -36,7 +36,7 @@ SUBSCRIPTION_DEPTH = 100_000
 #: At shutdown the recorder writes what it has received and not yet taken (a recorder behind
 #: its publishers would otherwise lose its tail): until nothing arrives for DRAIN_QUIET_S, at
 #: most DRAIN_LIMIT_S (the orchestrator escalates to SIGTERM after 10 s).
-DRAIN_QUIET_S = 0.25
+DRAIN_QUIET_S = 0.5
 DRAIN_LIMIT_S = 8.0
 
 
@@ -118,15 +118,18 @@ class RecorderNode(Node):
         """Write the messages received and not yet taken (``run_node`` calls this once the
         node is asked to stop, before ``destroy_node``)."""
         start = quiet_since = time.monotonic()
-        count = self.count
+        count = before = self.count
         while (time.monotonic() - quiet_since < DRAIN_QUIET_S
                and time.monotonic() - start < DRAIN_LIMIT_S):
             executor.spin_once(timeout_sec=0.05)
             if self.count != count:
                 count, quiet_since = self.count, time.monotonic()
-        if time.monotonic() - start >= DRAIN_LIMIT_S:
+        took = time.monotonic() - start
+        if took >= DRAIN_LIMIT_S:
             self.get_logger().warning(
                 f'still receiving after {DRAIN_LIMIT_S:g} s of draining: closing the bag')
+        self.get_logger().info(f'stopping: wrote {count - before} messages received before '
+                               f'the stop (in {took:.2f} s)')
 
     def destroy_node(self) -> None:
         """Close the bag (flush the last file, final metadata.yaml), then destroy."""

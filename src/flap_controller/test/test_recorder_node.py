@@ -1,4 +1,5 @@
-"""The recorder node against a publisher process: clean stop (SIGINT) and SIGKILL recovery."""
+"""The recorder node against a publisher process: clean stop (SIGINT), SIGKILL recovery, and
+a stop while behind a fast publisher."""
 
 import signal
 import subprocess
@@ -152,3 +153,55 @@ def test_sigkill_leaves_a_readable_bag(tmp_path, publisher):
     assert len(values) > 100  # at least the closed files (all but the last 0.3 s)
     assert values == sorted(values)
     _assert_holds_what_was_published(bag, 100)
+
+
+BURST = textwrap.dedent("""
+    import sys, time
+    import rclpy
+    from flap_msgs.msg import FlightState
+    n, marker = int(sys.argv[1]), sys.argv[2]
+    rclpy.init()
+    node = rclpy.create_node('burst')
+    pub = node.create_publisher(FlightState, 'flight_state', n)
+    while pub.get_subscription_count() < 1:
+        time.sleep(0.05)
+    time.sleep(1.0)  # the recorder's reader matches this writer too
+    m = FlightState()
+    start = time.monotonic()
+    for i in range(n):  # at a lockstep sim's pace: 7000/s
+        m.header.stamp.sec, m.header.stamp.nanosec = i // 100, (i % 100) * 10_000_000
+        m.joint_angles = [0.0, 0.0, float(i)]
+        pub.publish(m)
+        if i % 70 == 69:
+            time.sleep(max(0.0, start + (i + 1) / 7000 - time.monotonic()))
+    open(marker, 'w').write('published')
+    try:
+        rclpy.spin(node)
+    except BaseException:
+        pass
+""")
+
+
+def test_a_recorder_behind_its_publisher_writes_everything_before_closing(tmp_path):
+    """A burst at a lockstep sim's pace (its state at ~7000 messages/s, faster than the
+    recorder writes), the recorder stopped as soon as it is published: all of it is in the
+    bag. With a 1000-deep history the oldest unread messages were dropped (2613 of 5000
+    written); without the drain at shutdown, those received and not yet written (~3500)."""
+    n, env, bag, marker = 5_000, ros_environment(), tmp_path / 'bag', tmp_path / 'published'
+    rec = NodeProcess('recorder', ['--ros-args', '-p', f'output:={bag}', '-p',
+                                   "topics:=['/flight_state']"], env=env,
+                      log_path=tmp_path / 'recorder.log').start()
+    pub = subprocess.Popen([sys.executable, '-c', BURST, str(n), str(marker)], env=env,
+                           stdout=open(tmp_path / 'pub.log', 'wb'), stderr=subprocess.STDOUT)
+    try:
+        assert wait_until(lambda: marker.exists() or pub.poll() is not None, 60.0)
+        assert marker.exists(), (tmp_path / 'pub.log').read_text()
+        rec.process.send_signal(signal.SIGINT)  # at once: the recorder is still writing
+        assert rec.process.wait(timeout=15) == 0, rec.log_text()
+    finally:
+        rec.stop()
+        pub.terminate()
+        pub.wait(timeout=10)
+    seq = [m.joint_angles[2] for _, _, _, m in read_messages(bag)]
+    assert seq == [float(i) for i in range(n)], (len(seq), seq[:1], seq[-1:])
+    assert 'stopping: wrote ' in rec.log_text()
