@@ -9,10 +9,13 @@ import numpy as np
 import pytest
 
 from flap_controller.core.gait_model_file import load_gait_model
-from flap_optimizer.innovization.analyze import OUTPUT_FILES, analyze
+from flap_optimizer.innovization.analyze import OUTPUT_FILES, analyze, analyze_runs, run_subsets
 from flap_optimizer.innovization.cli import register_analyze
+from flap_optimizer.innovization.extend import EXTENSION_RUN
 from flap_optimizer.innovization.paper import PAPER_DEGREES
+from flap_optimizer.innovization.runs import RunFront
 from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER, GENE_NAMES
+from flap_sim.core.protocol import EvaluationResult
 
 #: Degree of each gene's synthetic law (in gene order).
 TRUE_DEGREES = (1, 2, 0, 3, 1, 1, 0, 2)
@@ -305,3 +308,59 @@ def test_a_lower_degree_cap_replaces_the_cv_degrees_only_when_it_flies_better(tm
     kept = analyze([runs], tmp_path / 'kept', evaluator=everything)
     assert kept.summary['degree_cap']['chosen'] == 10
     assert kept.fits['inner_twist_amplitude_rad'].auto.degree >= 7
+
+
+def _other_genes(v):
+    """A second cruise family at the same speeds: larger dihedral amplitude, its own laws."""
+    one = np.ones_like(v)
+    return np.stack([0.4 * one, 0.26 * one, 0.05 * one, 0.2 * one, 0.3 * one,
+                     0.015 * (v - 10.0), 0.2 * one, 0.4 * one], axis=1)
+
+
+def _cruise_genes(v):
+    one = np.ones_like(v)
+    return np.stack([0.2 + 0.01 * (v - 10.0), 0.3 * one, -0.01 * (v - 10.0), 0.1 * one,
+                     0.5 * one, -0.012 * (v - 10.0), 0.1 * one, 0.5 * one], axis=1)
+
+
+def _two_cruise_families(genes):
+    """Level at the speed a gait's genes encode only within 0.03 of one family's law (the
+    family told by the dihedral amplitude)."""
+    out = []
+    for g in np.atleast_2d(genes):
+        if g[0] > 0.33:
+            v, law = 10.0 + g[5] / 0.015, _other_genes
+        else:
+            v, law = 10.0 - g[5] / 0.012, _cruise_genes
+        ok = bool(np.max(np.abs(g - law(np.array([v]))[0])) < 0.03)
+        out.append(EvaluationResult(
+            speed_mps=float(v), power_w=50.0, net_power_w=50.0, altitude_change_m=0.0,
+            altitude_band_m=0.5 if ok else 3.0, window_s=20.0, violation=0.0 if ok else 2.0,
+            status='ok' if ok else 'not_level'))
+    return out
+
+
+def test_the_model_of_one_run_replaces_that_of_all_only_when_it_flies_better(tmp_path):
+    """Two runs of one experiment on different gait families at the same speeds: the fit
+    through both flies neither family's gaits; the model of one run flies its own."""
+    rng = np.random.default_rng(5)
+    v0, v1 = np.sort(rng.uniform(10.0, 20.0, 60)), np.sort(rng.uniform(10.0, 20.0, 60))
+    runs = [RunFront('max_speed', 0, _cruise_genes(v0), v0, _power(v0), 1000, 'a', 1),
+            RunFront('max_speed', 1, _other_genes(v1), v1, _power(v1), 1000, 'b', 2),
+            RunFront('max_speed', EXTENSION_RUN, _cruise_genes(np.array([20.5, 21.0])),
+                     np.array([20.5, 21.0]), _power(np.array([20.5, 21.0])), 100, 'c', 3)]
+    assert [[r.label for r in s] for s in run_subsets(runs)] == [
+        ['max_speed/run0', 'max_speed/run100'], ['max_speed/run1', 'max_speed/run100']]
+    result = analyze_runs(runs, tmp_path / 'a', evaluator=_two_cruise_families)
+    chosen = result.summary['model_runs']
+    scores = {'+'.join(c['runs']) if c['runs'] != 'all' else 'all': c['score']
+              for c in chosen['candidates']}
+    assert chosen['chosen'] == ['max_speed/run0', 'max_speed/run100'], chosen
+    assert scores['max_speed/run0+max_speed/run100'] > 0.9 > 0.5 > scores['all'], scores
+    assert 'it flies more' in chosen['reason']
+    assert set(result.front.run_index.tolist()) == {0, 1, 2}  # the front files: every run
+    model = load_gait_model(tmp_path / 'a' / 'model.yaml')
+    assert model.kinematics(15.0)[0] == pytest.approx(0.25, abs=0.01)  # run 0's family
+    # one run per experiment: nothing to choose, no model_runs
+    one = analyze_runs([runs[0], runs[2]], tmp_path / 'b', evaluator=_two_cruise_families)
+    assert 'model_runs' not in one.summary and run_subsets([runs[0], runs[2]]) == []

@@ -16,6 +16,7 @@ fits capped at 7 flew each of the paper's seven speeds within 1.3 %.
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 from collections.abc import Sequence
@@ -36,6 +37,7 @@ from flap_optimizer.innovization.branches import (
     split_branches,
     sub_front,
 )
+from flap_optimizer.innovization.extend import EXTENSION_RUN
 from flap_optimizer.innovization.figures import plot_front, plot_parameters
 from flap_optimizer.innovization.front import MergedFront, merge_fronts
 from flap_optimizer.innovization.models import (
@@ -57,6 +59,9 @@ LOG = logging.getLogger(__name__)
 
 #: Degree caps tried below ``FitSettings.max_degree`` when the candidate models can be flown.
 DEGREE_CAPS = (7, 5, 3)
+
+#: Most subsets of one run per experiment flown against the model of all runs.
+MAX_RUN_SUBSETS = 16
 
 #: Names of the files ``analyze`` writes.
 OUTPUT_FILES = ('summary.json', 'merged_front.csv', 'front.png', 'parameters.png',
@@ -83,6 +88,12 @@ def analyze_runs(runs: Sequence[RunFront], out_dir: str | Path,
     branch is fitted too, and ``evaluator`` (the batch engine) decides by flying whether the
     exported model is the single fit or the piecewise one (``branches.choose_model``) and
     whether a lower degree cap than ``settings.max_degree`` flies better (``DEGREE_CAPS``).
+    With an ``evaluator`` and several runs of an experiment, the models fitted on one run of
+    each (``run_subsets``) are flown too, at the merged front's check speeds, and one of them
+    replaces the model of all runs only when strictly more of its gaits fly level: runs of one
+    experiment can converge on different gait families at the same speeds, and a fit through
+    two families' genes flies neither's gait. The front files always describe every run; the
+    fits, coefficients and parameters.png those of the runs the model was fitted on.
     """
     settings = settings or FitSettings()
     out = Path(out_dir)
@@ -92,29 +103,31 @@ def analyze_runs(runs: Sequence[RunFront], out_dir: str | Path,
              len(front.runs), front.speed_mps.min(), front.speed_mps.max())
     parts = split_branches(front)
     speeds = check_speeds(front, parts)
-    caps = [settings.max_degree] + ([c for c in DEGREE_CAPS if c < settings.max_degree]
-                                    if evaluator is not None else [])
-    candidates = [_candidate(front, parts, speeds, replace(settings, max_degree=cap), evaluator)
-                  for cap in caps]
-    best = candidates[0]
-    for cand in candidates[1:]:
-        if cand.score is not None and best.score is not None and cand.score > best.score:
-            best = cand
+    fitted = _Fitted(front, parts, speeds, *_best_candidate(front, parts, speeds, settings,
+                                                            evaluator))
+    runs_info = None
+    subsets = run_subsets(runs) if evaluator is not None else []
+    if subsets:
+        assert evaluator is not None
+        fitted, runs_info = _choose_runs(fitted, subsets, settings, evaluator)
+    best, model_front = fitted.best, fitted.front
     settings, fits, model_single, chosen, choice = (best.settings, best.fits, best.single,
                                                     best.chosen, best.choice)
     summary = build_summary(front, fits, settings)
     summary['branches'] = describe(front, parts)
     summary['model_choice'] = choice
-    summary['degree_cap'] = _degree_cap_info(candidates, best, speeds.size)
+    summary['degree_cap'] = _degree_cap_info(fitted.candidates, best, fitted.speeds.size)
+    if runs_info is not None:
+        summary['model_runs'] = runs_info
     LOG.info('%d branch(es); model: %s (%s); %s', len(parts), choice['chosen'], choice['reason'],
              summary['degree_cap']['reason'])
     files = {
         'summary.json': write_summary(summary, out / 'summary.json'),
         'merged_front.csv': write_merged_front_csv(front, out / 'merged_front.csv'),
         'front.png': plot_front(front, out / 'front.png'),
-        'parameters.png': plot_parameters(front, fits, out / 'parameters.png'),
+        'parameters.png': plot_parameters(model_front, fits, out / 'parameters.png'),
         'coefficients.csv': write_coefficients_csv(fits, out / 'coefficients.csv'),
-        'coefficients.md': write_coefficients_md(front, fits, summary,
+        'coefficients.md': write_coefficients_md(model_front, fits, summary,
                                                  out / 'coefficients.md'),
     }
     save_gait_model(chosen, out / 'model.yaml')
@@ -127,6 +140,74 @@ def analyze_runs(runs: Sequence[RunFront], out_dir: str | Path,
     return AnalysisResult(front=front, fits=fits, model=chosen, summary=summary, files=files)
 
 
+def run_subsets(runs: Sequence[RunFront]) -> list[list[RunFront]]:
+    """The subsets of ``runs`` with one optimizer run of each experiment that has several
+    (every choice; experiments with one run and the continuation's runs, numbered from
+    ``EXTENSION_RUN``, are in all of them); empty when no experiment has several runs or
+    there would be more than ``MAX_RUN_SUBSETS``."""
+    groups: dict[str, list[RunFront]] = {}
+    kept: list[RunFront] = []
+    for r in runs:
+        if r.run >= EXTENSION_RUN:
+            kept.append(r)
+        else:
+            groups.setdefault(r.experiment, []).append(r)
+    several = [g for g in groups.values() if len(g) > 1]
+    if not several:
+        return []
+    single = [g[0] for g in groups.values() if len(g) == 1]
+    count = math.prod(len(g) for g in several)
+    if count > MAX_RUN_SUBSETS:
+        LOG.info('%d subsets of one run per experiment: more than %d, not tried', count,
+                 MAX_RUN_SUBSETS)
+        return []
+    return [sorted([*choice, *single, *kept], key=lambda r: (r.experiment, r.run))
+            for choice in itertools.product(*several)]
+
+
+def _choose_runs(fitted: _Fitted, subsets: Sequence[Sequence[RunFront]],
+                 settings: FitSettings, evaluator: Evaluator) -> tuple[_Fitted, dict[str, Any]]:
+    """The model of all runs (``fitted``) against those of ``subsets``, each flown at the
+    merged front's check speeds: a subset's replaces it only with a strictly higher score."""
+    speeds = fitted.speeds
+    all_score = flight_score(fitted.best.chosen, speeds, evaluator)
+    tried: list[dict[str, Any]] = [{'runs': 'all', 'score': all_score}]
+    chosen, chosen_score, chosen_runs = fitted, all_score, None
+    for subset in subsets:
+        sub = merge_fronts(subset)
+        sub_parts = split_branches(sub)
+        sub_speeds = check_speeds(sub, sub_parts)
+        cand = _Fitted(sub, sub_parts, sub_speeds,
+                       *_best_candidate(sub, sub_parts, sub_speeds, settings, evaluator))
+        score = flight_score(cand.best.chosen, speeds, evaluator)
+        labels = [r.label for r in subset]
+        tried.append({'runs': labels, 'score': score})
+        LOG.info("model of %s: %.0f%% of the merged front's %d check speeds level",
+                 ', '.join(labels), 100 * score, speeds.size)
+        if score > chosen_score:
+            chosen, chosen_score, chosen_runs = cand, score, labels
+    scores = ', '.join(f"{'+'.join(t['runs'])} {t['score']:.0%}" for t in tried[1:])
+    why = (f"share of the merged front's {speeds.size} check speeds flown level within the "
+           f'tolerance: all runs {all_score:.0%}, {scores}')
+    info = {'chosen': 'all' if chosen_runs is None else chosen_runs, 'candidates': tried,
+            'reason': (f'the model of all runs: no subset flies more ({why})'
+                       if chosen_runs is None else
+                       f'the model of {", ".join(chosen_runs)}: it flies more ({why})')}
+    LOG.info('model runs: %s', info['reason'])
+    return chosen, info
+
+
+@dataclass(frozen=True)
+class _Fitted:
+    """A front, its branches and check speeds, its candidates by degree cap and the best."""
+
+    front: MergedFront
+    parts: Sequence[np.ndarray]
+    speeds: np.ndarray
+    best: _Candidate
+    candidates: list[_Candidate]
+
+
 @dataclass(frozen=True)
 class _Candidate:
     """The fits at one degree cap, the model they give, and how it flew."""
@@ -137,6 +218,22 @@ class _Candidate:
     chosen: AnyGaitModel
     choice: dict[str, Any]
     score: float | None  # share of the check speeds flown level within tolerance; None unflown
+
+
+def _best_candidate(front: MergedFront, parts: Sequence[np.ndarray], speeds: np.ndarray,
+                    settings: FitSettings, evaluator: Evaluator | None
+                    ) -> tuple[_Candidate, list[_Candidate]]:
+    """The candidate at each degree cap (``DEGREE_CAPS`` below the default, when flown) and
+    the one kept: a lower cap only when it flies strictly more of ``speeds``."""
+    caps = [settings.max_degree] + ([c for c in DEGREE_CAPS if c < settings.max_degree]
+                                    if evaluator is not None else [])
+    candidates = [_candidate(front, parts, speeds, replace(settings, max_degree=cap), evaluator)
+                  for cap in caps]
+    best = candidates[0]
+    for cand in candidates[1:]:
+        if cand.score is not None and best.score is not None and cand.score > best.score:
+            best = cand
+    return best, candidates
 
 
 def _candidate(front: MergedFront, parts: Sequence[np.ndarray], speeds: np.ndarray,
