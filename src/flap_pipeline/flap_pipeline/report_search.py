@@ -65,6 +65,13 @@ def u_section(lines: list[str], root: Path) -> None:
                          f"{fmt(b.get('median_dihedral_amplitude_deg'), 0)} | "
                          f"{fmt(b.get('median_period_s'))} |")
         lines.append('')
+    runs = summary.get('model_runs') or {}
+    if runs:
+        chosen = runs.get('chosen')
+        names = ', '.join(chosen) if isinstance(chosen, list) else chosen
+        lines += [f"Runs the model is fitted on: **{names}** — {runs.get('reason')}. The "
+                  "branches above are those of every run; the model's pieces and degrees "
+                  "below are those of its runs' front.", '']
     choice = summary.get('model_choice') or {}
     if choice:
         lines += [f"Model: **{choice.get('chosen')}** — {choice.get('reason')}.", '']

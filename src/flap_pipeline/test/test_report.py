@@ -72,6 +72,8 @@ def test_report_shows_the_search_stages(tmp_path):
         {'branch': 0, 'points': 2, 'speed_mps': [9.0, 9.5], 'power_w': [150.0, 200.0],
          'median_dihedral_amplitude_deg': 37.0, 'median_period_s': 0.22}],
         model_choice={'chosen': 'piecewise', 'reason': 'the branch fits fly 90 %'},
+        model_runs={'chosen': ['max_speed/run0', 'min_speed/run1'],
+                    'reason': 'the model of max_speed/run0, min_speed/run1: it flies more'},
         degree_cap={'chosen': 5, 'reason': 'degree cap 5: it flies more of them'})
     (tmp_path / 'analysis' / 'summary.json').write_text(json.dumps(summary))
     (tmp_path / 'analysis' / 'merged_front.csv').write_text(
@@ -92,6 +94,8 @@ def test_report_shows_the_search_stages(tmp_path):
     assert '| slow | 1 | 0 | – | no level gait at 6.5 m/s | 960 |' in text
     assert '4 points from 9.00 to 12.00 m/s; 2 slower than the minimum-power speed' in text
     assert 'Model: **piecewise** — the branch fits fly 90 %.' in text
+    assert ('Runs the model is fitted on: **max_speed/run0, min_speed/run1** — the model of '
+            'max_speed/run0, min_speed/run1: it flies more.') in text
     assert 'Polynomial degrees: **at most 5** — degree cap 5: it flies more of them.' in text
     assert '| 10.0 | 10.10 | 15.00 | 15.30 | 1.020 | 6000 | pass |' in text
     assert '| 13.0 | 13.00 | 20.00 | 22.00 | 1.100 | 6000 | FAIL |' in text

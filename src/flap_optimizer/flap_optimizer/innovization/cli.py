@@ -69,6 +69,8 @@ def _run_analyze(args: argparse.Namespace) -> int:
               f"{b['speed_mps'][1]:.2f} m/s, {b['power_w'][0]:.1f}-{b['power_w'][1]:.1f} W, "
               f"dihedral amplitude {b['median_dihedral_amplitude_deg']:.0f} deg, period "
               f"{b['median_period_s']:.2f} s")
+    if 'model_runs' in s:
+        print(f"model runs: {s['model_runs']['reason']}")
     print(f"model: {s['model_choice']['chosen']} ({s['model_choice']['reason']})")
     print(s['degree_cap']['reason'])
     print(f"{s['n_points']} Pareto points, {s['speed_min_mps']:.2f}-{s['speed_max_mps']:.2f} "
