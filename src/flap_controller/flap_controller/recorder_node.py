@@ -35,9 +35,10 @@ IGNORED = ('/rosout', '/parameter_events')
 SUBSCRIPTION_DEPTH = 100_000
 #: At shutdown the recorder writes what it has received and not yet taken (a recorder behind
 #: its publishers would otherwise lose its tail): until nothing arrives for DRAIN_QUIET_S, at
-#: most DRAIN_LIMIT_S (the orchestrator escalates to SIGTERM after 10 s).
-DRAIN_QUIET_S = 0.5
-DRAIN_LIMIT_S = 8.0
+#: most DRAIN_LIMIT_S, which is how long a stop takes while publishers keep publishing (a
+#: flight's backlog took up to 1.4 s with 3000-4000 messages).
+DRAIN_QUIET_S = 0.25
+DRAIN_LIMIT_S = 3.0
 
 
 def message_class(msgtype: str) -> type:
@@ -126,8 +127,8 @@ class RecorderNode(Node):
                 count, quiet_since = self.count, time.monotonic()
         took = time.monotonic() - start
         if took >= DRAIN_LIMIT_S:
-            self.get_logger().warning(
-                f'still receiving after {DRAIN_LIMIT_S:g} s of draining: closing the bag')
+            self.get_logger().info(f'still receiving after {DRAIN_LIMIT_S:g} s (publishers '
+                                   'still running): closing the bag')
         self.get_logger().info(f'stopping: wrote {count - before} messages received before '
                                f'the stop (in {took:.2f} s)')
 

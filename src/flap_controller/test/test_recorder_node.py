@@ -158,8 +158,9 @@ def test_sigkill_leaves_a_readable_bag(tmp_path, publisher):
 BURST = textwrap.dedent("""
     import sys, time
     import rclpy
+    from rclpy.duration import Duration
     from flap_msgs.msg import FlightState
-    n, marker = int(sys.argv[1]), sys.argv[2]
+    n, marker, RATE = int(sys.argv[1]), sys.argv[2], float(sys.argv[3])
     rclpy.init()
     node = rclpy.create_node('burst')
     pub = node.create_publisher(FlightState, 'flight_state', n)
@@ -168,13 +169,14 @@ BURST = textwrap.dedent("""
     time.sleep(1.0)  # the recorder's reader matches this writer too
     m = FlightState()
     start = time.monotonic()
-    for i in range(n):  # at a lockstep sim's pace: 7000/s
+    for i in range(n):  # RATE messages/s
         m.header.stamp.sec, m.header.stamp.nanosec = i // 100, (i % 100) * 10_000_000
         m.joint_angles = [0.0, 0.0, float(i)]
         pub.publish(m)
         if i % 70 == 69:
-            time.sleep(max(0.0, start + (i + 1) / 7000 - time.monotonic()))
-    open(marker, 'w').write('published')
+            time.sleep(max(0.0, start + (i + 1) / RATE - time.monotonic()))
+    acked = pub.wait_for_all_acked(Duration(seconds=30))
+    open(marker, 'w').write('acked' if acked else 'not acknowledged in 30 s')
     try:
         rclpy.spin(node)
     except BaseException:
@@ -182,20 +184,37 @@ BURST = textwrap.dedent("""
 """)
 
 
+#: Fast DDS writer profile: a heartbeat every 10 ms (default 3 s), so that the recorder's reader
+#: acknowledges the burst as soon as it has received it, long before the recorder has written it.
+QUICK_ACKS = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <data_writer profile_name="quick_acks" is_default_profile="true">
+    <times><heartbeatPeriod><sec>0</sec><nanosec>10000000</nanosec></heartbeatPeriod></times>
+  </data_writer>
+</profiles>
+"""
+
+
 def test_a_recorder_behind_its_publisher_writes_everything_before_closing(tmp_path):
-    """A burst at a lockstep sim's pace (its state at ~7000 messages/s, faster than the
-    recorder writes), the recorder stopped as soon as it is published: all of it is in the
-    bag. With a 1000-deep history the oldest unread messages were dropped (2613 of 5000
-    written); without the drain at shutdown, those received and not yet written (~3500)."""
-    n, env, bag, marker = 5_000, ros_environment(), tmp_path / 'bag', tmp_path / 'published'
+    """A burst of 3000 messages at 20,000/s (a lockstep sim's state comes at ~7000/s; both
+    faster than the recorder writes), acknowledged by the recorder's reader; the publisher gone
+    (as the sim is stopped before the recorder) and the recorder stopped at once: all of it is
+    in the bag. With a 1000-deep history the oldest unread messages were dropped (1372
+    written); without the drain at shutdown, those received and not yet written (1589)."""
+    n, env, bag, marker = 3_000, ros_environment(), tmp_path / 'bag', tmp_path / 'acked'
     rec = NodeProcess('recorder', ['--ros-args', '-p', f'output:={bag}', '-p',
                                    "topics:=['/flight_state']"], env=env,
                       log_path=tmp_path / 'recorder.log').start()
-    pub = subprocess.Popen([sys.executable, '-c', BURST, str(n), str(marker)], env=env,
-                           stdout=open(tmp_path / 'pub.log', 'wb'), stderr=subprocess.STDOUT)
+    (tmp_path / 'quick_acks.xml').write_text(QUICK_ACKS)
+    pub_env = {**env, 'FASTRTPS_DEFAULT_PROFILES_FILE': str(tmp_path / 'quick_acks.xml')}
+    pub = subprocess.Popen([sys.executable, '-c', BURST, str(n), str(marker), '20000'],
+                           env=pub_env, stdout=open(tmp_path / 'pub.log', 'wb'),
+                           stderr=subprocess.STDOUT)
     try:
         assert wait_until(lambda: marker.exists() or pub.poll() is not None, 60.0)
-        assert marker.exists(), (tmp_path / 'pub.log').read_text()
+        assert marker.read_text() == 'acked', (tmp_path / 'pub.log').read_text()
+        pub.terminate()
+        pub.wait(timeout=10)
         rec.process.send_signal(signal.SIGINT)  # at once: the recorder is still writing
         assert rec.process.wait(timeout=15) == 0, rec.log_text()
     finally:
