@@ -122,7 +122,7 @@ run_stage "$OUT/front_check" "$(stamp "$OUT/analysis/.stamp" <(echo "$CHECK_SPEE
 
 # 3d. calibration: which speed the model's own gaits fly (batch engine, evaluation protocol);
 #     the controller flies the calibrated model
-run_stage "$OUT/calibration" "$(stamp "$OUT/analysis/.stamp")" \
+run_stage "$OUT/calibration" "$(stamp "$OUT/analysis/.stamp" "$OUT/analysis/model.yaml")" \
   "calibration: the model's gaits flown at 81 speed arguments, inverse stored in model.yaml" \
   $FLAP calibrate "$OUT/analysis/model.yaml" --out "$OUT/calibration"
 CALIBRATED=$OUT/calibration/model.yaml
@@ -132,7 +132,7 @@ CALIBRATED=$OUT/calibration/model.yaml
 run_stage "$OUT/fly" "$(stamp "$OUT/calibration/.stamp" <(echo "$SPEEDS"))" \
   "flights at $SPEEDS m/s, calibrated model (sim + controller + recorder nodes)" \
   $FLAP fly --model "$CALIBRATED" --speeds "$SPEEDS" --jobs 2 --out "$OUT/fly"
-run_stage "$OUT/fly_uncalibrated" "$(stamp "$OUT/analysis/.stamp" <(echo "$SPEEDS"))" \
+run_stage "$OUT/fly_uncalibrated" "$(stamp "$OUT/analysis/.stamp" "$OUT/analysis/model.yaml" <(echo "$SPEEDS"))" \
   "flights at $SPEEDS m/s, uncalibrated model" \
   $FLAP fly --model "$MODEL" --speeds "$SPEEDS" --jobs 2 --out "$OUT/fly_uncalibrated"
 run_stage "$OUT/fly_closed" "$(stamp "$OUT/calibration/.stamp" <(echo "$SPEEDS closed"))" \

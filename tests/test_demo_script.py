@@ -117,3 +117,13 @@ def test_demo_mode_seeds_min_speed_with_the_families_and_skips_what_is_up_to_dat
         assert (tmp_path / 'out' / stage / '.stamp').is_file(), stage
     again = _run(tmp_path)  # every stage's inputs unchanged: only the report runs
     assert [c[0] for c in again] == ['report']
+
+
+def test_a_new_model_from_the_analysis_reruns_the_stages_that_fly_it(tmp_path):
+    """The analysis can write another model from the same runs (its own code changed, a stage
+    rerun by hand): calibration and every flight stage fly it, the front stages do not rerun."""
+    _run(tmp_path)
+    (tmp_path / 'out' / 'analysis' / 'model.yaml').write_text('another model\n')
+    again = [c[0] for c in _run(tmp_path)]
+    assert again[:2] == ['calibrate', 'fly'] and 'baseline' not in again, again
+    assert again.count('fly') == 5 and again.count('memory') == 2 and again[-1] == 'report'
