@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 from flap_controller.core import analysis
+from flap_controller.core.gait_model import GaitModel, ParameterModel
+from flap_controller.core.phugoid import design_loop
 from flap_controller.core.phugoid_flight import Disturbance, fly_schedule
 from flap_controller.core.switching import KinematicsSwitcher, SwitchState
 from flap_sim.core.simulator import Simulator
@@ -104,3 +106,28 @@ def test_step_metrics_residual_and_settling_to_desired():
     assert rows[1].step_altitude_change_m == pytest.approx(-10.0, abs=0.01)
     assert rows[1].max_altitude_excursion_m == pytest.approx(10.0, abs=0.01)
     assert rows[1].last_error_pct < 3.0
+
+
+#: The paper-scale model's calibrated 25 m/s gait (docs/results/paper): level at 25 m/s from a
+#: 25 m/s start, but a full Newton step from its settled orbit went to another one, 20.4 m/s
+#: climbing at 5 m/s, and the loop designed about that one drove the flight off 25 m/s (12 %).
+G25 = (0.546275, 0.238074, -0.025577, 0.077615, 0.527834, -0.027704, 0.211855, 0.340333)
+
+
+def _constant_model(genes, speed_mps):
+    names = ('dihedral_amplitude_rad', 'period_s', 'inner_twist_offset_rad',
+             'inner_twist_amplitude_rad', 'inner_twist_phase', 'outer_twist_offset_rad',
+             'outer_twist_amplitude_rad', 'outer_twist_phase')
+    return GaitModel((speed_mps - 1.0, speed_mps + 1.0),
+                     {n: ParameterModel(0, (g,), 's' if n == 'period_s' else 'rad')
+                      for n, g in zip(names, genes, strict=True)})
+
+
+def test_the_loop_is_designed_about_the_orbit_the_gait_flies_and_holds_it():
+    design = design_loop(np.array(G25), delay=3, initial_speed_mps=25.0)
+    assert design.trim_speed_mps == pytest.approx(25.0, abs=0.3)  # not the 20.4 m/s orbit
+    assert abs(design.trim_climb_mps) < 0.5
+    s = fly_schedule(_constant_model(G25, 25.0), [(0.0, 25.0)], 120.0, initial_speed_mps=25.0)
+    row = analysis.speed_row(s, 25.0, 20.0)
+    assert s.t_s[-1] == pytest.approx(120.0)  # (with inputs weighted at 0.03 rad: a crash)
+    assert row.abs_error_pct < 1.0 and abs(row.altitude_change_m) < 1.0, row

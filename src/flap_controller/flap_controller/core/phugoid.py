@@ -5,8 +5,10 @@ sampled where the dihedral crosses zero rising (``t = k p``), state
 ``x = [z, pitch, vx, vz, pitch_rate]``. Inputs: changes of the dihedral amplitude (thrust) and
 of both twist offsets together (lift and pitching moment), ``u = [da_di, dr_tw]`` in rad; the
 period is never changed, so each change is a cross-fade that starts at a zero crossing
-(``KinematicsSwitcher.modulate``). Around the gait's periodic orbit ``x*`` (found by Newton
-iterations on the map) the map is linearized by finite differences on the simulator:
+(``KinematicsSwitcher.modulate``). Around the gait's periodic orbit ``x*`` (found from a level
+start at the speed the gait is to fly, by damped Newton iterations on the map, each step kept
+short so that they cannot leave for another orbit) the map is linearized by finite differences
+on the simulator:
 
     x_{k+1} - x* = A (x_k - x*) + B1 w_k + B0 w_{k-1},
 
@@ -27,6 +29,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
@@ -44,6 +47,10 @@ STATE_EPS = np.array([0.1, 0.01, 0.1, 0.1, 0.01])
 INPUT_EPS = 0.01
 #: Flight time before the Newton iterations on the periodic orbit, s.
 SETTLE_S = 40.0
+#: Halvings of a Newton step tried before the iterations stop, and the largest step (its
+#: norm with each state scaled by ``STATE_EPS``).
+NEWTON_HALVINGS = 6
+NEWTON_MAX_STEP = 2.0
 
 
 @dataclass(frozen=True)
@@ -56,7 +63,7 @@ class Tolerances:
     pitch_rad: float = 0.1
     vz_mps: float = 1.0
     pitch_rate_radps: float = 1.0
-    input_rad: float = 0.03
+    input_rad: float = 0.01
 
 
 @dataclass(frozen=True)
@@ -179,12 +186,27 @@ def linearize(genes: tuple[float, ...], dt_s: float = 0.005, initial_speed_mps: 
         raise ValueError(f'gait cannot be trimmed: {sim.snapshot().reason}')
     y = sim.state
     x = np.array([0.0, y[2], y[3], y[4], y[5]])
+    residual = _orbit_residual(m, x)
     for _ in range(3):
-        fx = m.beat(x, zero, zero, False)
         a = _jacobian(m, x)
-        r = fx - x
-        step = np.linalg.lstsq(np.eye(4) - a[1:, 1:], r[1:], rcond=None)[0]
-        x[1:] += step
+        step = np.linalg.lstsq(np.eye(4) - a[1:, 1:], _orbit_residual(m, x, vector=True),
+                               rcond=None)[0]
+        size = float(np.linalg.norm(step / STATE_EPS[1:]))
+        if size > NEWTON_MAX_STEP:  # a trust region: near the settled state, not another orbit
+            step *= NEWTON_MAX_STEP / size
+        # damped: a step is kept only where it brings the residual down (the phugoid pair
+        # is close to 1, so I - A is nearly singular, and the full step can leave for another
+        # orbit: the paper model's 25 m/s gait went to a 20.4 m/s one climbing at 5 m/s)
+        for _halving in range(NEWTON_HALVINGS):
+            trial = x.copy()
+            trial[1:] += step
+            trial_residual = _orbit_residual(m, trial)
+            if trial_residual < residual:
+                x, residual = trial, trial_residual
+                break
+            step = 0.5 * step
+        else:
+            break
     fx = m.beat(x, zero, zero, False)
     if not np.all(np.isfinite(fx)) or m.sim.status != 'ok':
         raise ValueError('gait cannot be trimmed: no periodic orbit found')
@@ -199,6 +221,15 @@ def linearize(genes: tuple[float, ...], dt_s: float = 0.005, initial_speed_mps: 
         b1[:, j] = (m.beat(x, zero, du, True) - fx) / INPUT_EPS
         bc[:, j] = (m.beat(x, du, du, False) - fx) / INPUT_EPS
     return x, speed, climb, a, b1, bc - b1
+
+
+def _orbit_residual(m: _Map, x: np.ndarray, vector: bool = False) -> Any:
+    """One beat's change of pitch, vx, vz and pitch rate from the strobe ``x`` (its norm,
+    each scaled by ``STATE_EPS``; ``vector``: the raw change), inf where a guard trips."""
+    r = m.beat(x, np.zeros(2), np.zeros(2), False)[1:] - x[1:]
+    if vector:
+        return r
+    return float(np.linalg.norm(r / STATE_EPS[1:])) if np.all(np.isfinite(r)) else math.inf
 
 
 def _jacobian(m: _Map, x: np.ndarray) -> np.ndarray:

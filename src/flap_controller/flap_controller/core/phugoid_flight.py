@@ -54,6 +54,10 @@ class Disturbance:
     pitch_rate_kick_radps: float = 0.0
 
 
+#: Where a gait is trimmed from when the speed it is to fly is not given (the protocol's start).
+TRIM_START_MPS = 11.0
+
+
 class DesignCache:
     """One design per gait (trimming and linearizing takes about a second)."""
 
@@ -62,16 +66,23 @@ class DesignCache:
         self.tolerances = tolerances or Tolerances()
         self.horizon_s = horizon_s
         self.lead_s = lead_s
-        self._designs: dict[tuple[float, ...], PhugoidDesign | None] = {}
+        self._designs: dict[tuple[float, ...], PhugoidDesign | None] = {}  # genes + speed
         self.errors: dict[tuple[float, ...], str] = {}
 
-    def get(self, genes: np.ndarray) -> PhugoidDesign | None:
-        """The design of ``genes``, None when it cannot be trimmed or stabilized."""
-        key = tuple(float(v) for v in genes)
+    def get(self, genes: np.ndarray, speed_mps: float = TRIM_START_MPS
+            ) -> PhugoidDesign | None:
+        """The design of ``genes`` trimmed from a level start at ``speed_mps`` (the speed
+        the gait is to fly: a gait can have several periodic orbits, and the 25 m/s gait of
+        the paper-scale model, trimmed from 11 m/s, settled on one at 20.5 m/s, about which
+        the loop drove the flight away from 25 m/s); None when it cannot be trimmed or
+        stabilized."""
+        genes_key = tuple(float(v) for v in genes)
+        key = (*genes_key, round(float(speed_mps), 6))
         if key not in self._designs:
-            delay = delay_beats(key[1], self.horizon_s, self.lead_s)
+            delay = delay_beats(genes_key[1], self.horizon_s, self.lead_s)
             try:
-                self._designs[key] = design_loop(np.array(key), delay, self.tolerances)
+                self._designs[key] = design_loop(np.array(genes_key), delay, self.tolerances,
+                                                 initial_speed_mps=float(speed_mps))
             except ValueError as err:
                 self._designs[key] = None
                 self.errors[key] = str(err)
@@ -132,7 +143,7 @@ class PhugoidRunner:
         if self.loop is None:
             if switcher.segments[-1].t_start_s > t_k:
                 return False
-            design = self.cache.get(switcher.target_genes)
+            design = self.cache.get(switcher.target_genes, self.desired_mps)
             if design is None:
                 return False
             self.loop = PhugoidLoop(design, self.z_ref, self.desired_mps, self.max_input_rad)
