@@ -24,5 +24,5 @@ controller:
     ramp_dwell_s: 2.0           # flying time of each intermediate gait [0, 60] s
     closed_loop_mode: speed_pi  # speed_pi (PI on the model speed) | phugoid (wingbeat LQR loop)
     phugoid_max_input_rad: 0.02 # phugoid: bound on each gene change [0, 0.2] rad
-    phugoid_input_tolerance_rad: 0.015  # phugoid: Bryson size of the inputs (0, 0.2] rad
+    phugoid_input_tolerance_rad: 0.01  # phugoid: Bryson size of the inputs (0, 0.2] rad
     warn_throttle_s: 2.0        # repeated bad-input warnings at most this often

@@ -4,8 +4,8 @@ from by the closed loop (the phugoid mode of ``flap fly --closed-loop``), not by
 The flights of ``test_phugoid.py::test_closed_loop_recovers_from_a_gust_open_loop_does_not``
 (same model, speed, gust and duration) through the nodes. Largest wingbeat-averaged speed error
 from 10 s after the gust on: in-process 0.08-0.09 m/s closed, 2.1 m/s open; through the nodes
-0.16-0.22 and 1.9-2.4 m/s (lockstep, two flights at once on a loaded 2-core machine; 0.22 and
-2.2 m/s with the loop's weights of 2026-12-17, inputs 0.015 rad, altitude 1 m). Without
+0.16-0.22 and 1.9-2.4 m/s (lockstep, two flights at once on a loaded 2-core machine; the loop's
+weights of 2026-12-17 gave 0.18-0.22 m/s closed). Without
 the gust the open loop is still 0.75-1 m/s off (its phugoid from the untrimmed start), so the
 test also checks that the gust happened: the recorded state jumps by it at its time, and it
 knocks the closed loop out of the band before the recovery.

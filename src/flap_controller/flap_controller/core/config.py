@@ -130,7 +130,7 @@ class ControllerConfig:
     ramp_dwell_s: float = 2.0
     closed_loop_mode: str = 'speed_pi'
     phugoid_max_input_rad: float = 0.02
-    phugoid_input_tolerance_rad: float = 0.015
+    phugoid_input_tolerance_rad: float = 0.01
     warn_throttle_s: float = 2.0
 
     def __post_init__(self) -> None:

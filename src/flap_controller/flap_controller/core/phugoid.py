@@ -57,13 +57,13 @@ NEWTON_MAX_STEP = 2.0
 class Tolerances:
     """Bryson's-rule sizes: a deviation of this size costs 1 (SI, rad)."""
 
-    altitude_m: float = 1.0
+    altitude_m: float = 2.0
     speed_mps: float = 0.3
     speed_integral_m: float = 1.0
     pitch_rad: float = 0.1
     vz_mps: float = 1.0
     pitch_rate_radps: float = 1.0
-    input_rad: float = 0.015
+    input_rad: float = 0.01
 
 
 @dataclass(frozen=True)
