@@ -29,7 +29,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any
 
 import numpy as np
 
@@ -186,11 +185,11 @@ def linearize(genes: tuple[float, ...], dt_s: float = 0.005, initial_speed_mps: 
         raise ValueError(f'gait cannot be trimmed: {sim.snapshot().reason}')
     y = sim.state
     x = np.array([0.0, y[2], y[3], y[4], y[5]])
-    residual = _orbit_residual(m, x)
+    r = _orbit_change(m, x)
+    residual = _scaled_norm(r)
     for _ in range(3):
         a = _jacobian(m, x)
-        step = np.linalg.lstsq(np.eye(4) - a[1:, 1:], _orbit_residual(m, x, vector=True),
-                               rcond=None)[0]
+        step = np.linalg.lstsq(np.eye(4) - a[1:, 1:], r, rcond=None)[0]
         size = float(np.linalg.norm(step / STATE_EPS[1:]))
         if size > NEWTON_MAX_STEP:  # a trust region: near the settled state, not another orbit
             step *= NEWTON_MAX_STEP / size
@@ -200,9 +199,9 @@ def linearize(genes: tuple[float, ...], dt_s: float = 0.005, initial_speed_mps: 
         for _halving in range(NEWTON_HALVINGS):
             trial = x.copy()
             trial[1:] += step
-            trial_residual = _orbit_residual(m, trial)
-            if trial_residual < residual:
-                x, residual = trial, trial_residual
+            r_trial = _orbit_change(m, trial)
+            if _scaled_norm(r_trial) < residual:
+                x, r, residual = trial, r_trial, _scaled_norm(r_trial)
                 break
             step = 0.5 * step
         else:
@@ -223,12 +222,14 @@ def linearize(genes: tuple[float, ...], dt_s: float = 0.005, initial_speed_mps: 
     return x, speed, climb, a, b1, bc - b1
 
 
-def _orbit_residual(m: _Map, x: np.ndarray, vector: bool = False) -> Any:
-    """One beat's change of pitch, vx, vz and pitch rate from the strobe ``x`` (its norm,
-    each scaled by ``STATE_EPS``; ``vector``: the raw change), inf where a guard trips."""
-    r = m.beat(x, np.zeros(2), np.zeros(2), False)[1:] - x[1:]
-    if vector:
-        return r
+def _orbit_change(m: _Map, x: np.ndarray) -> np.ndarray:
+    """One beat's change of pitch, vx, vz and pitch rate from the strobe ``x``."""
+    return m.beat(x, np.zeros(2), np.zeros(2), False)[1:] - x[1:]
+
+
+def _scaled_norm(r: np.ndarray) -> float:
+    """The norm of an orbit change, each state scaled by ``STATE_EPS``; inf where not finite
+    (a guard tripped)."""
     return float(np.linalg.norm(r / STATE_EPS[1:])) if np.all(np.isfinite(r)) else math.inf
 
 

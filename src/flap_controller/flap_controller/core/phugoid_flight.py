@@ -54,10 +54,6 @@ class Disturbance:
     pitch_rate_kick_radps: float = 0.0
 
 
-#: Where a gait is trimmed from when the speed it is to fly is not given (the protocol's start).
-TRIM_START_MPS = 11.0
-
-
 class DesignCache:
     """One design per gait (trimming and linearizing takes about a second)."""
 
@@ -69,8 +65,7 @@ class DesignCache:
         self._designs: dict[tuple[float, ...], PhugoidDesign | None] = {}  # genes + speed
         self.errors: dict[tuple[float, ...], str] = {}
 
-    def get(self, genes: np.ndarray, speed_mps: float = TRIM_START_MPS
-            ) -> PhugoidDesign | None:
+    def get(self, genes: np.ndarray, speed_mps: float) -> PhugoidDesign | None:
         """The design of ``genes`` trimmed from a level start at ``speed_mps`` (the speed
         the gait is to fly: a gait can have several periodic orbits, and the 25 m/s gait of
         the paper-scale model, trimmed from 11 m/s, settled on one at 20.5 m/s, about which

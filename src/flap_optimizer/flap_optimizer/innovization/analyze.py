@@ -103,8 +103,8 @@ def analyze_runs(runs: Sequence[RunFront], out_dir: str | Path,
              len(front.runs), front.speed_mps.min(), front.speed_mps.max())
     parts = split_branches(front)
     speeds = check_speeds(front, parts)
-    fitted = _Fitted(front, parts, speeds, *_best_candidate(front, parts, speeds, settings,
-                                                            evaluator))
+    fitted = _Fitted(front, speeds, *_best_candidate(front, parts, speeds, settings,
+                                                     evaluator))
     runs_info = None
     subsets = run_subsets(runs) if evaluator is not None else []
     if subsets:
@@ -170,14 +170,15 @@ def _choose_runs(fitted: _Fitted, subsets: Sequence[Sequence[RunFront]],
     """The model of all runs (``fitted``) against those of ``subsets``, each flown at the
     merged front's check speeds: a subset's replaces it only with a strictly higher score."""
     speeds = fitted.speeds
-    all_score = flight_score(fitted.best.chosen, speeds, evaluator)
+    all_score = (fitted.best.score if fitted.best.score is not None  # flown at these speeds
+                 else flight_score(fitted.best.chosen, speeds, evaluator))
     tried: list[dict[str, Any]] = [{'runs': 'all', 'score': all_score}]
     chosen, chosen_score, chosen_runs = fitted, all_score, None
     for subset in subsets:
         sub = merge_fronts(subset)
         sub_parts = split_branches(sub)
         sub_speeds = check_speeds(sub, sub_parts)
-        cand = _Fitted(sub, sub_parts, sub_speeds,
+        cand = _Fitted(sub, sub_speeds,
                        *_best_candidate(sub, sub_parts, sub_speeds, settings, evaluator))
         score = flight_score(cand.best.chosen, speeds, evaluator)
         labels = [r.label for r in subset]
@@ -199,10 +200,9 @@ def _choose_runs(fitted: _Fitted, subsets: Sequence[Sequence[RunFront]],
 
 @dataclass(frozen=True)
 class _Fitted:
-    """A front, its branches and check speeds, its candidates by degree cap and the best."""
+    """A front, its check speeds, its candidates by degree cap and the best."""
 
     front: MergedFront
-    parts: Sequence[np.ndarray]
     speeds: np.ndarray
     best: _Candidate
     candidates: list[_Candidate]
