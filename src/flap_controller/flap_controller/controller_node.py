@@ -8,7 +8,9 @@ Interfaces (names relative to the node namespace unless absolute):
 * sub ``/clock`` (rosgraph_msgs/Clock): latest simulation time (also run with use_sim_time).
 * sub ``flight_state`` (flap_msgs/FlightState) or ``odom`` (nav_msgs/Odometry): measured speed
   for ``closed_loop``; with ``closed_loop_mode: phugoid`` the FlightState (altitude, pitch,
-  velocities, pitch rate) feeds the wingbeat loop (``core/phugoid_flight.PhugoidRunner``).
+  velocities, pitch rate) feeds the wingbeat loop (``core/phugoid_flight.PhugoidRunner``), and
+  a far desired speed is reached through its stages (``phugoid_stage_*``), each ended by the
+  measured speed.
 * pub ``joint_command`` (trajectory_msgs/JointTrajectory): dense samples over ``horizon_s``
   from the latest simulation time, re-sent every ``publish_period_s`` (wall clock, so a lockstep
   simulator waiting for coverage is always fed) and whenever coverage runs low.
@@ -36,7 +38,7 @@ from flap_controller.core.closed_loop import SpeedPI, WingbeatAverager
 from flap_controller.core.config import ControllerConfig
 from flap_controller.core.gait_model_file import load_gait_model
 from flap_controller.core.phugoid import Tolerances
-from flap_controller.core.phugoid_flight import DesignCache, PhugoidRunner
+from flap_controller.core.phugoid_flight import DesignCache, PhugoidRunner, Stages
 from flap_controller.core.speed_plan import SpeedLoop, SpeedPlan
 from flap_controller.core.streaming import StreamPolicy, plan_chunk
 from flap_controller.core.switching import KinematicsSwitcher, SwitchState
@@ -66,6 +68,8 @@ class ControllerNode(Node):
         self.policy = StreamPolicy(cfg.refill_lead_s)
         self.averager = WingbeatAverager()  # measured speed (closed_loop)
         self.phugoid: PhugoidRunner | None = None
+        self.stages = Stages(cfg.phugoid_stage_mps, cfg.phugoid_stage_tolerance,
+                             cfg.phugoid_stage_max_s)
         if cfg.closed_loop and cfg.closed_loop_mode == 'phugoid':
             self.phugoid = PhugoidRunner(DesignCache(
                 Tolerances(input_rad=cfg.phugoid_input_tolerance_rad), cfg.horizon_s,
@@ -75,8 +79,11 @@ class ControllerNode(Node):
                          self.averager, cfg.closed_loop_wingbeats,
                          cfg.closed_loop_deadband_mps) if (
             cfg.closed_loop and self.phugoid is None) else None
-        self.plan = SpeedPlan(v0, self.model.edge_toward, cfg.ramp_step_mps, cfg.ramp_dwell_s,
-                              loop)
+        # staged (phugoid): the loop's runner ends each stage, never the plan's dwell
+        self.staged = self.phugoid is not None and self.stages.step_mps > 0.0
+        self.plan = (SpeedPlan(v0, self.model.edge_toward, self.stages.step_mps, math.inf)
+                     if self.staged else SpeedPlan(v0, self.model.edge_toward,
+                                                   cfg.ramp_step_mps, cfg.ramp_dwell_s, loop))
         self._last_warn: dict[str, float] = {}
         self.rejected = 0
 
@@ -146,7 +153,8 @@ class ControllerNode(Node):
         self.plan.restart()
         if self.phugoid is not None:
             self.phugoid.reset()
-            self.phugoid.new_desired(self.plan.desired_mps or self.plan.model_speed_mps)
+            self.phugoid.new_desired(self.plan.model_speed_mps if self.staged
+                                     else self.plan.desired_mps or self.plan.model_speed_mps)
         self._last_publish_t = -math.inf
 
     def _advance(self, t: float) -> None:
@@ -210,9 +218,10 @@ class ControllerNode(Node):
                                   for p in self.model.pieces)
             self._warn('clamped', f'desired_speed {v:g} m/s outside the model domain '
                        f'{domain} m/s: clamped to {clamped:g} m/s')
+        target = self.plan.desire(clamped)
         if self.phugoid is not None:
-            self.phugoid.new_desired(clamped)
-        self._command(self.plan.desire(clamped))
+            self.phugoid.new_desired(target if self.staged else clamped)
+        self._command(target)
 
     def _command(self, speed_mps: float) -> None:
         # never change what was already sent: a lockstep/fast simulator may be anywhere up to
@@ -239,9 +248,17 @@ class ControllerNode(Node):
             return
         self._on_time(t)
         state = np.array([msg.z, msg.pitch, msg.vx, msg.vz, msg.pitch_rate], dtype=np.float64)
-        if self.phugoid.on_sample(t, state, self.switcher, self.plan.goal_mps is not None,
+        ramping = self.plan.goal_mps is not None
+        if self.phugoid.on_sample(t, state, self.switcher, ramping and not self.staged,
                                   self.policy.covered_until_s):
             self._dirty = True
+        if self.staged and ramping and self.phugoid.stage_done(t, self.stages):
+            target = self.plan.advance()
+            self.get_logger().info(
+                f'stage done at t={t:.3f} s (wingbeat mean {self.phugoid.beat_mean_mps:.3f} '
+                f'm/s): next {target:g} m/s toward {self.plan.desired_mps:g}')
+            self.phugoid.new_desired(target)
+            self._command(target)
 
     def _on_odom(self, msg: Odometry) -> None:
         self.averager.add(time_to_seconds(msg.header.stamp), float(msg.twist.twist.linear.x))

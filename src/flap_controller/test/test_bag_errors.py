@@ -82,3 +82,25 @@ def test_a_damaged_bag_file_is_one_line(tmp_path):
         list(read_messages(bag))
     msg = str(err.value)
     assert '\n' not in msg and str(bag) in msg, msg
+
+
+def test_gait_reports_logged_at_one_time_keep_their_order(tmp_path):
+    """The controller can report the gait it leaves and the new one at one sim time (the
+    recorder logs on the sim clock): the new one is what flies from then on."""
+    ts = make_typestore()
+    kin = 'flap_msgs/msg/WingKinematics'
+    path = tmp_path / 'tie'
+    with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
+        state = writer.add_connection('/flight_state', STATE, typestore=ts)
+        gait = writer.add_connection('/active_kinematics', kin, typestore=ts)
+        for i in range(4):
+            writer.write(state, int(0.5e9) * i, ts.serialize_cdr(_state(ts, 0.5 * i, 11.0), STATE))
+        for t_ns, period in ((0, 0.3), (int(1e9), 0.3), (int(1e9), 0.23)):  # the last two tie
+            msg = ts.types[kin](dihedral_amplitude=0.2, period=period, inner_twist_offset=0.0,
+                                inner_twist_amplitude=0.0, inner_twist_phase=0.0,
+                                outer_twist_offset=0.0, outer_twist_amplitude=0.0,
+                                outer_twist_phase=0.0)
+            writer.write(gait, t_ns, ts.serialize_cdr(msg, kin))
+    series = load_flight(path)
+    assert series.periods == [(0.0, 0.3), (1.0, 0.3), (1.0, 0.23)]  # (sorted pairs: 0.23 first)
+    assert series.period_at(1.2) == 0.23

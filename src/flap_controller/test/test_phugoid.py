@@ -1,14 +1,22 @@
 """The wingbeat phugoid loop: cross-fade switching, the disturbance, recovery on the simulator."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from flap_controller.core import analysis
 from flap_controller.core.gait_model import GaitModel, ParameterModel
+from flap_controller.core.gait_model_file import load_gait_model
 from flap_controller.core.phugoid import design_loop
-from flap_controller.core.phugoid_flight import Disturbance, fly_schedule
+from flap_controller.core.phugoid_flight import (
+    DesignCache,
+    Disturbance,
+    PhugoidRunner,
+    Stages,
+    fly_schedule,
+)
 from flap_controller.core.switching import KinematicsSwitcher, SwitchState
 from flap_sim.core.simulator import Simulator
 
@@ -131,3 +139,65 @@ def test_the_loop_is_designed_about_the_orbit_the_gait_flies_and_holds_it():
     row = analysis.speed_row(s, 25.0, 20.0)
     assert s.t_s[-1] == pytest.approx(120.0)  # (with inputs weighted at 0.03 rad: a crash)
     assert row.abs_error_pct < 1.0 and abs(row.altitude_change_m) < 1.0, row
+
+
+def test_a_stage_ends_on_the_measured_wingbeat_speed_or_after_its_longest_time(demo_model):
+    stages = Stages(step_mps=3.0, tolerance=0.1, max_s=3.0, min_s=0.5)
+    genes = demo_model.kinematics(13.0)
+    ends = {}
+    for vx in (13.5, 10.0):  # within 10 % of the stage's 13 m/s, and not
+        runner = PhugoidRunner(DesignCache())
+        runner.new_desired(13.0)
+        sw = KinematicsSwitcher(genes, math.radians(2), 0.05)
+        ends[vx] = None
+        for t in np.arange(0.0, 5.0, 0.01):
+            runner.on_sample(float(t), np.array([0.0, 0.0, vx, 0.0, 0.0]), sw, False, t + 0.5)
+            if ends[vx] is None and runner.stage_done(float(t), stages):
+                ends[vx] = float(t)
+        assert runner.loop_since_s == pytest.approx(genes[1], abs=0.011)  # the first strobe
+    started, period = float(genes[1]), float(genes[1])
+    assert ends[13.5] == pytest.approx(started + max(stages.min_s, period), abs=0.011), ends
+    assert ends[10.0] == pytest.approx(started + stages.max_s, abs=0.011), ends
+    for kwargs, text in (({'step_mps': -1.0}, r'step_mps=-1.0 outside the allowed range \[0, 50'),
+                         ({'tolerance': math.nan}, r'tolerance=nan outside'),
+                         ({'max_s': 61.0}, r'max_s=61.0 outside the allowed range \[0, 60\]')):
+        with pytest.raises(ValueError, match=text):
+            Stages(**kwargs)
+
+
+def test_the_loop_reaches_a_far_speed_through_stages_each_with_its_own_gait(demo_model):
+    flown = {}
+    for step in (3.0, 0.0):
+        s = fly_schedule(demo_model, [(0.0, 11.0), (2.0, 15.0)], 14.0, initial_speed_mps=11.0,
+                         stages=Stages(step_mps=step))
+        flown[step] = [round(p, 4) for _, p in s.periods]
+        assert analysis.speed_row(s, 15.0, 3.0).abs_error_pct < 3.0
+    periods = {v: round(float(demo_model.kinematics(v)[1]), 4) for v in (11.0, 14.0, 15.0)}
+    assert flown[3.0] == [periods[11.0], periods[14.0], periods[15.0]], flown
+    assert flown[0.0] == [periods[11.0], periods[15.0]], flown
+
+
+#: ``make demo``'s calibrated model of 2026-12-17, frozen: in its schedule the phugoid loop's
+#: jump from the 20 m/s gait to the 11 m/s one zoomed up into the pitch guard through the
+#: nodes, and in process at some command delays (docs/results.md).
+DEMO_MODEL = Path(__file__).parent / 'data' / 'demo_calibrated_model.yaml'
+
+
+@pytest.mark.slow
+def test_stages_fly_the_demo_schedule_through_the_far_changes_at_every_command_delay():
+    model = load_gait_model(DEMO_MODEL)
+    schedule = [(0.0, 8.0), (5.0, 20.0), (25.0, 11.0)]
+    delays = (0.25, 0.3, 0.35, 0.4, 0.45, 0.5)
+    ends = {}
+    for step in (0.0, 3.0):
+        cache = DesignCache()
+        for delay in delays:
+            s = fly_schedule(model, schedule, 45.0, initial_speed_mps=8.0, cache=cache,
+                             command_delay_s=delay, stages=Stages(step_mps=step))
+            ends[step, delay] = round(float(s.t_s[-1]), 2)
+            if step > 0.0:
+                assert s.t_s[-1] == pytest.approx(45.0), ends
+                assert analysis.speed_row(s, 11.0, 5.0).abs_error_pct < 3.0
+    # the hazard the stages remove: the jump meets the guard at some delay (0.4 s on
+    # 2026-12-17, 27.2 s in)
+    assert min(ends[0.0, d] for d in delays) < 44.0, ends

@@ -1,5 +1,7 @@
 """Plain tests of the speed plan: ramp steps and their dwell, piece edges, closed-loop timing."""
 
+import math
+
 import pytest
 
 from flap_controller.core.closed_loop import SpeedPI, WingbeatAverager
@@ -52,6 +54,16 @@ def test_no_ramp_jumps_at_once_and_a_near_goal_is_one_step():
     assert plan.desire(20.0) == 20.0 and plan.goal_mps is None
     ramp = SpeedPlan(11.0, no_edge, ramp_step_mps=1.0, ramp_dwell_s=2.0)
     assert ramp.desire(11.8) == 11.8 and ramp.goal_mps is None
+
+
+def test_advance_steps_when_its_caller_decides_and_never_past_the_goal():
+    plan = SpeedPlan(20.0, edge_at_10, ramp_step_mps=3.0, ramp_dwell_s=math.inf)
+    assert plan.desire(8.0) == 17.0 and plan.goal_mps == 8.0
+    assert plan.tick(1e6, 0.0, PERIOD_S) is None  # no dwell ends it: the caller does
+    assert [plan.advance(), plan.advance(), plan.advance()] == [14.0, 11.0, 10.0]  # the edge
+    assert plan.advance() == 8.0 and plan.goal_mps is None  # the goal, not 7
+    with pytest.raises(ValueError, match='no ramp under way'):
+        plan.advance()
 
 
 def test_leaving_a_piece_flies_its_edge_first():

@@ -101,8 +101,11 @@ def load_flight(path: str | Path) -> FlightSeries:
         data = data[np.concatenate([[True], np.diff(data[:, 0]) > 0])]
     if data.shape[0] < 2:
         raise ValueError(f'bag {str(path)!r} has no flight_state or odom samples to analyse')
-    return FlightSeries(data[:, 0], data[:, 1], data[:, 2], data[:, 3], sorted(desired),
-                        sorted(periods), source)
+    # by log time only, stably: two reports logged at one sim time keep their order (sorting
+    # the pairs put the smaller period first, as if the new gait had been left again)
+    return FlightSeries(data[:, 0], data[:, 1], data[:, 2], data[:, 3],
+                        sorted(desired, key=lambda e: e[0]), sorted(periods, key=lambda e: e[0]),
+                        source)
 
 
 @dataclass(frozen=True)

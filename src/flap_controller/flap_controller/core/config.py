@@ -94,14 +94,26 @@ class ControllerConfig:
         dihedral amplitude and the twist offsets at each dihedral zero crossing).
     phugoid_max_input_rad : float
         ``phugoid``: bound on each input (dihedral amplitude, twist offsets), [0, 0.2] rad.
-        Chosen by a search on the step simulator (docs/sim_node.md): larger bounds let the loop
-        push a gait off its own family during a large speed change.
+        0.04: with 0.02 the demo model's 20 m/s gait from an 8 m/s start climbed 7.1 m over the
+        memory window (0.6 m with 0.04), and a staged schedule crashed at one command delay
+        (docs/results.md); steady flights never reach either bound.
     phugoid_input_tolerance_rad : float
         ``phugoid``: Bryson's-rule size of the inputs in the LQR weights, (0, 0.2] rad (the
         speed, altitude and attitude sizes are ``core.phugoid.Tolerances``).
+    phugoid_stage_mps : float
+        ``phugoid``: a desired speed farther than this is reached through stages, model speeds
+        this far apart, each flown with its own loop (``core/phugoid_flight.Stages``); 0: the
+        desired speed's gait at once. [0, 50] m/s. The jump from 20 to 11 m/s stalled at the
+        pitch guard or not depending on the zero crossing it met (docs/results.md).
+    phugoid_stage_tolerance : float
+        ``phugoid``: the next stage is commanded once the last wingbeat's mean speed is within
+        this fraction of the stage's speed, [0, 1].
+    phugoid_stage_max_s : float
+        ``phugoid``: ... or once the stage's loop has run this long, [0, 60] s.
     ramp_step_mps : float
         A desired speed farther than this from the model speed is approached in steps of
-        this size (``core/ramp.py``); 0 jumps at once, the paper's rule. [0, 50] m/s.
+        this size (``core/ramp.py``); 0 jumps at once, the paper's rule. [0, 50] m/s. Not
+        used in ``phugoid`` mode (its stages instead).
     ramp_dwell_s : float
         Flying time of each intermediate gait before the next step, [0, 60] s.
     warn_throttle_s : float
@@ -129,8 +141,11 @@ class ControllerConfig:
     ramp_step_mps: float = 0.0
     ramp_dwell_s: float = 2.0
     closed_loop_mode: str = 'speed_pi'
-    phugoid_max_input_rad: float = 0.02
+    phugoid_max_input_rad: float = 0.04
     phugoid_input_tolerance_rad: float = 0.01
+    phugoid_stage_mps: float = 3.0
+    phugoid_stage_tolerance: float = 0.1
+    phugoid_stage_max_s: float = 3.0
     warn_throttle_s: float = 2.0
 
     def __post_init__(self) -> None:
@@ -154,6 +169,9 @@ class ControllerConfig:
         _check_range('warn_throttle_s', self.warn_throttle_s, 0.0, 3600.0)
         _check_range('ramp_step_mps', self.ramp_step_mps, 0.0, 50.0)
         _check_range('ramp_dwell_s', self.ramp_dwell_s, 0.0, 60.0)
+        _check_range('phugoid_stage_mps', self.phugoid_stage_mps, 0.0, 50.0)
+        _check_range('phugoid_stage_tolerance', self.phugoid_stage_tolerance, 0.0, 1.0)
+        _check_range('phugoid_stage_max_s', self.phugoid_stage_max_s, 0.0, 60.0)
         if self.horizon_s < 2 * self.sample_dt_s:
             raise ValueError(f'horizon_s={self.horizon_s} must be >= 2 * sample_dt_s')
         check_choice('closed_loop_mode', self.closed_loop_mode, CLOSED_LOOP_MODES)

@@ -9,7 +9,14 @@ never changes what it has streamed). For the same reason a new desired speed's g
 starts where the node's stream ends, about one horizon (0.5 s) after the command, not at once:
 with the command taking effect 0.05 s after it, as this module first had it, the demo's
 schedule completed here while the same model crashed through the nodes (docs/results.md).
-Disturbances are applied between steps as the node's ``disturb`` service does. Used to choose
+With the loop, a far desired speed is reached through stages (``Stages``): gaits of the model
+``step_mps`` apart, each flown with the loop designed about its own orbit, the next commanded
+once the last wingbeat's mean speed is within ``tolerance`` of the stage's (or after ``max_s``).
+A jump from the 20 m/s gait to the 11 m/s one put a gait trimmed for 11 m/s on a wing flying
+at 20: it zoomed up and stalled at the pitch guard, or not, depending on which zero crossing
+the switch met (docs/results.md); the stages keep each new gait near the orbit its design
+assumed, wherever the phugoid is. Disturbances are applied between steps as the node's
+``disturb`` service does. Used to choose
 and check the gains (far faster than real time) and by the tests; the result is a
 ``FlightSeries`` for ``core/analysis.py``.
 """
@@ -23,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flap_controller.core.analysis import FlightSeries
+from flap_controller.core.config import ControllerConfig
 from flap_controller.core.phugoid import PhugoidDesign, PhugoidLoop, Tolerances, design_loop
 from flap_controller.core.speed_plan import SpeedPlan
 from flap_controller.core.switching import KinematicsSwitcher, SwitchState
@@ -42,6 +50,32 @@ def fly_timeline(sim: Simulator, switcher: KinematicsSwitcher, n: int) -> int:
 def delay_beats(period_s: float, horizon_s: float, lead_s: float) -> int:
     """Wingbeats between a strobe and the first boundary past what the node has streamed."""
     return max(1, math.ceil((horizon_s + lead_s) / period_s - 1e-9))
+
+
+@dataclass(frozen=True)
+class Stages:
+    """How the phugoid loop reaches a far desired speed (the controller's ``phugoid_stage_*``).
+
+    ``step_mps``: model speeds at most this far apart (0: the desired speed's gait at once);
+    the next stage is commanded once the mean speed of the last wingbeat is within
+    ``tolerance`` (a fraction) of the stage's speed, at least ``min_s`` after the stage's loop
+    started, or ``max_s`` after it in any case.
+    """
+
+    step_mps: float = ControllerConfig.phugoid_stage_mps
+    tolerance: float = ControllerConfig.phugoid_stage_tolerance
+    max_s: float = ControllerConfig.phugoid_stage_max_s
+    min_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        """Refuse values outside the documented ranges, naming the field."""
+        for name, value, lo, hi in (('step_mps', self.step_mps, 0.0, 50.0),
+                                    ('tolerance', self.tolerance, 0.0, 1.0),
+                                    ('max_s', self.max_s, 0.0, 60.0),
+                                    ('min_s', self.min_s, 0.0, 60.0)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value)
+                    and lo <= value <= hi):
+                raise ValueError(f'{name}={value!r} outside the allowed range [{lo:g}, {hi:g}]')
 
 
 @dataclass(frozen=True)
@@ -92,11 +126,13 @@ class PhugoidRunner:
     this one, it interpolates the strobe there, updates the loop and plans the next gait with
     ``KinematicsSwitcher.modulate`` ``delay`` beats later, never before ``covered_until_s``
     (what was streamed is never changed). The loop runs only while the last gait of the
-    timeline is flown and no ramp is under way; a new desired speed starts a new loop (new
-    design, integral zero). The altitude held is the first one measured after ``reset``.
+    timeline is flown (and, with ``ramping``, not during a ramp); a new desired speed (or
+    stage) starts a new loop (new design, integral zero). The altitude held is the first one
+    measured after ``reset``. ``stage_done`` says when a stage of ``Stages`` has been flown.
     """
 
-    def __init__(self, cache: DesignCache, max_input_rad: float = 0.02,
+    def __init__(self, cache: DesignCache,
+                 max_input_rad: float = ControllerConfig.phugoid_max_input_rad,
                  blend_fraction: float = 0.5) -> None:
         self.cache = cache
         self.max_input_rad = float(max_input_rad)
@@ -110,11 +146,30 @@ class PhugoidRunner:
         self.desired_mps: float | None = None
         self._prev: tuple[float, np.ndarray] | None = None
         self.updates = 0
+        self.loop_since_s: float | None = None  # the strobe at which the loop started
+        self.beat_mean_mps = math.nan  # mean vx over the last wingbeat (strobe to strobe)
+        self._beat: list[float] = []
 
     def new_desired(self, desired_mps: float) -> None:
         """A new desired speed (or a gait change): the next loop is designed afresh."""
         self.desired_mps = float(desired_mps)
         self.loop = None
+        self.loop_since_s = None
+        self.beat_mean_mps = math.nan
+
+    def stage_done(self, t_s: float, stages: Stages) -> bool:
+        """Whether the stage being flown (the desired speed of ``new_desired``) may end at
+        ``t_s``: its loop has run ``stages.min_s`` and the last wingbeat's mean speed is within
+        ``stages.tolerance`` of it (and a whole wingbeat was measured), or the loop has run
+        ``stages.max_s``."""
+        if self.loop_since_s is None or self.desired_mps is None:
+            return False
+        flown = t_s - self.loop_since_s
+        if flown >= stages.max_s:
+            return True
+        assert self.loop is not None
+        close = abs(self.beat_mean_mps - self.desired_mps) <= stages.tolerance * self.desired_mps
+        return flown >= max(stages.min_s, self.loop.design.period_s) and close
 
     def on_sample(self, t_s: float, state: np.ndarray, switcher: KinematicsSwitcher,
                   ramping: bool, covered_until_s: float) -> bool:
@@ -129,12 +184,18 @@ class PhugoidRunner:
             return False
         if ramping or switcher.state_at(t_s) is not SwitchState.FLYING:
             self.loop = None
+            self.loop_since_s = None
+            self._beat = []
             return False
         period = float(switcher.target_genes[1])
         k = math.floor(t_s / period + 1e-9)
         t_k = k * period
         if not prev[0] < t_k <= t_s:
+            self._beat.append(float(x[2]))
             return False
+        if self._beat:
+            self.beat_mean_mps = float(np.mean(self._beat))
+        self._beat = [float(x[2])]
         if self.loop is None:
             if switcher.segments[-1].t_start_s > t_k:
                 return False
@@ -142,6 +203,7 @@ class PhugoidRunner:
             if design is None:
                 return False
             self.loop = PhugoidLoop(design, self.z_ref, self.desired_mps, self.max_input_rad)
+            self.loop_since_s = t_k
         w = (t_k - prev[0]) / (t_s - prev[0])
         strobe = (1.0 - w) * prev[1] + w * x
         genes = self.loop.update(strobe)
@@ -153,10 +215,12 @@ class PhugoidRunner:
 def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duration_s: float,
                  initial_speed_mps: float = 11.0, loop: bool = True,
                  disturbances: Sequence[Disturbance] = (), cache: DesignCache | None = None,
-                 max_input_rad: float = 0.02, zero_threshold_rad: float = math.radians(2.0),
+                 max_input_rad: float = ControllerConfig.phugoid_max_input_rad,
+                 zero_threshold_rad: float = math.radians(2.0),
                  min_hold_s: float = 0.05, ramp_dwell_s: float = 2.0,
                  lead_s: float = 0.05, horizon_s: float = 0.5,
-                 command_delay_s: float | None = None) -> FlightSeries:
+                 command_delay_s: float | None = None,
+                 stages: Stages | None = None) -> FlightSeries:
     """Fly ``schedule`` ((t_s, desired m/s), first at 0) for ``duration_s`` on the simulator.
 
     ``model`` is a gait model (``load_gait_model``). Returns the flight's series (one sample a
@@ -164,6 +228,9 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
     ``command_delay_s``: how long after a command (a new desired speed, a ramp step) its gait
     change may start; None: ``horizon_s``, the end of what the node has streamed by then
     (``lead_s`` is the node's own lead, which the loop's design delay counts).
+    ``stages``: how the loop reaches a far desired speed (None: ``Stages()``, the node's
+    defaults; ``Stages(step_mps=0)``: at once); without the loop a change is one switch (the
+    paper's rule), through a piecewise model's edge.
     """
     delay_s = horizon_s if command_delay_s is None else float(command_delay_s)
     if not (math.isfinite(delay_s) and lead_s <= delay_s <= 10.0):
@@ -176,7 +243,11 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
     v0, _ = model.clamp_speed(schedule[0][1])  # type: ignore[attr-defined]
     switcher = KinematicsSwitcher(model.kinematics(v0), zero_threshold_rad,  # type: ignore
                                   min_hold_s)
-    plan = SpeedPlan(v0, model.edge_toward, 0.0, ramp_dwell_s, None)  # type: ignore
+    stages = stages or Stages()
+    staged = loop and stages.step_mps > 0.0
+    # staged: the runner ends each stage (stage_done), never the plan's dwell
+    plan = SpeedPlan(v0, model.edge_toward, stages.step_mps if staged else 0.0,  # type: ignore
+                     math.inf if staged else ramp_dwell_s, None)
     events = sorted([(float(t), 'speed', v) for t, v in schedule[1:]]
                     + [(d.t_s, 'disturb', d) for d in disturbances], key=lambda e: e[0])
     runner = PhugoidRunner(cache, max_input_rad)
@@ -192,7 +263,7 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
                 desired, _ = model.clamp_speed(value)  # type: ignore[attr-defined]
                 target = plan.desire(desired)
                 switcher.command(model.kinematics(target), t + delay_s)  # type: ignore
-                runner.new_desired(desired)
+                runner.new_desired(target if staged else desired)
             elif isinstance(value, Disturbance):
                 _disturb(sim, value)
         flying = switcher.state_at(t) is SwitchState.FLYING
@@ -214,8 +285,13 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
                 break
             y = record[i] = sim.state
             if loop:
-                runner.on_sample(sim.t_s, y[1:], switcher, plan.goal_mps is not None,
-                                 sim.t_s + horizon_s)
+                runner.on_sample(sim.t_s, y[1:], switcher,
+                                 plan.goal_mps is not None and not staged, sim.t_s + horizon_s)
+                if staged and plan.goal_mps is not None and runner.stage_done(sim.t_s, stages):
+                    target = plan.advance()
+                    switcher.command(model.kinematics(target),  # type: ignore[attr-defined]
+                                     sim.t_s + delay_s)
+                    runner.new_desired(target)
         done = sim.steps - start
         for i in range(done):
             rows.append((float(ts[i]), record[i, 0], record[i, 1], record[i, 3]))

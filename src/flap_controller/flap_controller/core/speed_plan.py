@@ -114,6 +114,13 @@ class SpeedPlan:
         self.desired_mps = speed_mps
         return self._toward(speed_mps)
 
+    def advance(self) -> float:
+        """The next step of a ramp under way, commanded now (for a caller that decides when,
+        as the phugoid loop's stages do; ValueError when no ramp is under way)."""
+        if self.goal_mps is None:
+            raise ValueError('no ramp under way: nothing to advance')
+        return self._toward(self.goal_mps)
+
     def restart(self) -> None:
         """Simulation time went back (reset): the closed loop starts afresh."""
         if self.loop is not None:

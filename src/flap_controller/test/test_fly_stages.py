@@ -1,0 +1,43 @@
+"""The phugoid loop's stages through the real sim, controller and recorder (``flap fly
+--closed-loop``): a far desired speed is reached through the model speeds the controller
+publishes on ``/model_speed``, each stage's gait flown, and the flight ends at the desired speed.
+``phugoid_stage_mps:=0`` jumps at once (the in-process twins are in ``test_phugoid.py``)."""
+
+import random
+
+import pytest
+
+from flap_controller.core import analysis
+from flap_controller.core.bagio import read_messages
+from flap_controller.core.gait_model_file import save_gait_model
+from flap_controller.fly import FlightSpec, run_flights
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+def test_a_far_speed_is_reached_through_stages_through_the_nodes(tmp_path, demo_model):
+    model = tmp_path / 'model.yaml'
+    save_gait_model(demo_model, model)
+    domain = random.SystemRandom().randint(1, 100)
+    specs = [FlightSpec(name=name, out_dir=tmp_path / name, model=model,
+                        schedule=[(0.0, 11.0), (2.0, 15.0)], duration_s=14.0,
+                        closed_loop=True, domain_id=domain + i, initial_speed_mps=11.0,
+                        wall_timeout_s=240.0,
+                        controller_params=['closed_loop_mode:=phugoid', *extra])
+             for i, (name, extra) in enumerate((('staged', []),
+                                                ('jump', ['phugoid_stage_mps:=0.0'])))]
+    bags = run_flights(specs, 2)
+    commanded, periods = {}, {}
+    for spec, bag in zip(specs, bags, strict=True):
+        speeds = [round(m.data, 6) for topic, _, _, m in read_messages(bag)
+                  if topic == '/model_speed']
+        commanded[spec.name] = [v for i, v in enumerate(speeds) if i == 0 or v != speeds[i - 1]]
+        series = analysis.load_flight(bag)
+        flown = [round(p, 4) for _, p in series.periods]  # (the loop's changes keep it)
+        periods[spec.name] = [p for i, p in enumerate(flown) if i == 0 or p != flown[i - 1]]
+        assert series.t_s[-1] == pytest.approx(14.0, abs=0.01), spec.name
+        assert analysis.speed_row(series, 15.0, 3.0).abs_error_pct < 3.0, spec.name
+    assert commanded == {'staged': [11.0, 14.0, 15.0], 'jump': [11.0, 15.0]}, commanded
+    gait = {v: round(float(demo_model.kinematics(v)[1]), 4) for v in (11.0, 14.0, 15.0)}
+    assert periods['staged'] == [gait[11.0], gait[14.0], gait[15.0]], periods
+    assert periods['jump'] == [gait[11.0], gait[15.0]], periods
