@@ -188,8 +188,13 @@ class Flight:
             '--ros-args', '-p', f'mode:={spec.mode}', '-p',
             f'initial_speed_mps:={spec.initial_speed_mps}', *node_params(spec.sim_params)],
             env=env, log_path=logs / 'sim.log')
+        # the phugoid loop starts on the gait of the start's speed and reaches the first desired
+        # speed through its stages (core/phugoid_flight.py); the open loop and the PI fly the
+        # first desired speed's gait from t = 0, as every evaluation does
+        phugoid = spec.closed_loop and 'closed_loop_mode:=phugoid' in spec.controller_params
+        first = spec.initial_speed_mps if phugoid else spec.schedule[0][1]
         ctrl_args = ['-p', f'model_path:={spec.model}', '-p',
-                     f'initial_speed_mps:={spec.schedule[0][1]}', '-p',
+                     f'initial_speed_mps:={first}', '-p',
                      f'closed_loop:={str(spec.closed_loop).lower()}', *common]
         if spec.mode == 'fast':
             ctrl_args += ['-p', 'horizon_s:=1.0', '-p', 'refill_lead_s:=0.75']

@@ -9,7 +9,10 @@ and reports the error of the mean speed and the altitude change over the last ``
   which is exactly a constant-gait flight of the controller in open loop;
 * closed loop: ``core.phugoid_flight.fly_schedule`` with ``loop=True``, the controller node's
   phugoid loop on the step simulator (the node's ``flap fly --closed-loop --initial-speed``
-  flights are the same flights through ROS, at about 50 times the wall time).
+  flights are the same flights through ROS, at about 50 times the wall time). The loop knows
+  its start: it flies the start speed's gait first and reaches the desired speed through its
+  stages, so what these flights measure is the closed loop's answer to the start, not the
+  desired gait's own memory (the open-loop table is that).
 
 Output: ``OUT/init<V0>/speed_table.csv`` per initial speed, the columns of ``flap fly``'s speed
 table, which the pipeline report reads for its memory-effect table and figure.

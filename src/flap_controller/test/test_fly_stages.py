@@ -1,6 +1,7 @@
 """The phugoid loop's stages through the real sim, controller and recorder (``flap fly
---closed-loop``): a far desired speed is reached through the model speeds the controller
-publishes on ``/model_speed``, each stage's gait flown, and the flight ends at the desired speed.
+--closed-loop``): the flight starts on the gait of its 11 m/s start, and each far desired speed
+(the first one at t = 0, then one in flight) is reached through the model speeds the controller
+publishes on ``/model_speed``, each stage's gait flown; the flight ends at the desired speed.
 ``phugoid_stage_mps:=0`` jumps at once (the in-process twins are in ``test_phugoid.py``)."""
 
 import random
@@ -20,7 +21,7 @@ def test_a_far_speed_is_reached_through_stages_through_the_nodes(tmp_path, demo_
     save_gait_model(demo_model, model)
     domain = random.SystemRandom().randint(1, 100)
     specs = [FlightSpec(name=name, out_dir=tmp_path / name, model=model,
-                        schedule=[(0.0, 11.0), (2.0, 15.0)], duration_s=14.0,
+                        schedule=[(0.0, 15.0), (7.0, 11.0)], duration_s=17.0,
                         closed_loop=True, domain_id=domain + i, initial_speed_mps=11.0,
                         wall_timeout_s=240.0,
                         controller_params=['closed_loop_mode:=phugoid', *extra])
@@ -35,9 +36,11 @@ def test_a_far_speed_is_reached_through_stages_through_the_nodes(tmp_path, demo_
         series = analysis.load_flight(bag)
         flown = [round(p, 4) for _, p in series.periods]  # (the loop's changes keep it)
         periods[spec.name] = [p for i, p in enumerate(flown) if i == 0 or p != flown[i - 1]]
-        assert series.t_s[-1] == pytest.approx(14.0, abs=0.01), spec.name
-        assert analysis.speed_row(series, 15.0, 3.0).abs_error_pct < 3.0, spec.name
-    assert commanded == {'staged': [11.0, 14.0, 15.0], 'jump': [11.0, 15.0]}, commanded
-    gait = {v: round(float(demo_model.kinematics(v)[1]), 4) for v in (11.0, 14.0, 15.0)}
-    assert periods['staged'] == [gait[11.0], gait[14.0], gait[15.0]], periods
-    assert periods['jump'] == [gait[11.0], gait[15.0]], periods
+        assert series.t_s[-1] == pytest.approx(17.0, abs=0.01), spec.name
+        assert analysis.speed_row(series, 11.0, 3.0).abs_error_pct < 3.0, spec.name
+    # (the first, latched 11 m/s answer can be replaced before the recorder has joined)
+    assert commanded['staged'][-4:] == [14.0, 15.0, 12.0, 11.0], commanded
+    assert commanded['jump'][-2:] == [15.0, 11.0] and len(commanded['jump']) <= 3, commanded
+    gait = {v: round(float(demo_model.kinematics(v)[1]), 4) for v in (11.0, 12.0, 14.0, 15.0)}
+    assert periods['staged'] == [gait[v] for v in (11.0, 14.0, 15.0, 12.0, 11.0)], periods
+    assert periods['jump'] == [gait[11.0], gait[15.0], gait[11.0]], periods

@@ -166,15 +166,17 @@ def test_a_stage_ends_on_the_measured_wingbeat_speed_or_after_its_longest_time(d
 
 
 def test_the_loop_reaches_a_far_speed_through_stages_each_with_its_own_gait(demo_model):
-    flown = {}
-    for step in (3.0, 0.0):
-        s = fly_schedule(demo_model, [(0.0, 11.0), (2.0, 15.0)], 14.0, initial_speed_mps=11.0,
-                         stages=Stages(step_mps=step))
-        flown[step] = [round(p, 4) for _, p in s.periods]
-        assert analysis.speed_row(s, 15.0, 3.0).abs_error_pct < 3.0
     periods = {v: round(float(demo_model.kinematics(v)[1]), 4) for v in (11.0, 14.0, 15.0)}
-    assert flown[3.0] == [periods[11.0], periods[14.0], periods[15.0]], flown
-    assert flown[0.0] == [periods[11.0], periods[15.0]], flown
+    # in flight, and from the start (the loop starts on the gait of the start's speed)
+    for schedule in ([(0.0, 11.0), (2.0, 15.0)], [(0.0, 15.0)]):
+        flown = {}
+        for step in (3.0, 0.0):
+            s = fly_schedule(demo_model, schedule, 14.0, initial_speed_mps=11.0,
+                             stages=Stages(step_mps=step))
+            flown[step] = [round(p, 4) for _, p in s.periods]
+            assert analysis.speed_row(s, 15.0, 3.0).abs_error_pct < 3.0
+        assert flown[3.0] == [periods[11.0], periods[14.0], periods[15.0]], (schedule, flown)
+        assert flown[0.0] == [periods[11.0], periods[15.0]], (schedule, flown)
 
 
 #: ``make demo``'s calibrated model of 2026-12-17, frozen: in its schedule the phugoid loop's

@@ -240,15 +240,18 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
     sim = Simulator()
     sim.reset(initial_speed_mps)
     dt = sim.protocol.dt_s
-    v0, _ = model.clamp_speed(schedule[0][1])  # type: ignore[attr-defined]
-    switcher = KinematicsSwitcher(model.kinematics(v0), zero_threshold_rad,  # type: ignore
-                                  min_hold_s)
     stages = stages or Stages()
     staged = loop and stages.step_mps > 0.0
+    # with the loop the first gait is the start's (as `flap fly --closed-loop` starts the
+    # controller), and the first desired speed a command at t = 0 (through stages, if any)
+    v0, _ = model.clamp_speed(  # type: ignore[attr-defined]
+        initial_speed_mps if loop else schedule[0][1])
+    switcher = KinematicsSwitcher(model.kinematics(v0), zero_threshold_rad,  # type: ignore
+                                  min_hold_s)
     # staged: the runner ends each stage (stage_done), never the plan's dwell
     plan = SpeedPlan(v0, model.edge_toward, stages.step_mps if staged else 0.0,  # type: ignore
                      math.inf if staged else ramp_dwell_s, None)
-    events = sorted([(float(t), 'speed', v) for t, v in schedule[1:]]
+    events = sorted([(float(t), 'speed', v) for t, v in schedule[0 if loop else 1:]]
                     + [(d.t_s, 'disturb', d) for d in disturbances], key=lambda e: e[0])
     runner = PhugoidRunner(cache, max_input_rad)
     runner.new_desired(v0)
