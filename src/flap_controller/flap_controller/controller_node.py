@@ -4,7 +4,9 @@ Interfaces (names relative to the node namespace unless absolute):
 
 * sub ``/desired_speed`` (std_msgs/Float64, m/s): outside the model's domain -> clamped with a
   warning stating the domain; NaN, inf, negative -> rejected with a throttled warning (the
-  current kinematics is kept).
+  current kinematics is kept). The speed in force received again changes nothing (a publisher
+  repeating it, as ``ros2 topic pub -r`` does, neither hurries a ramp or stage nor resets the
+  closed loop).
 * sub ``/clock`` (rosgraph_msgs/Clock): latest simulation time (also run with use_sim_time).
 * sub ``flight_state`` (flap_msgs/FlightState) or ``odom`` (nav_msgs/Odometry): measured speed
   for ``closed_loop``; with ``closed_loop_mode: phugoid`` the FlightState (altitude, pitch,
@@ -218,6 +220,8 @@ class ControllerNode(Node):
                                   for p in self.model.pieces)
             self._warn('clamped', f'desired_speed {v:g} m/s outside the model domain '
                        f'{domain} m/s: clamped to {clamped:g} m/s')
+        if clamped == self.plan.desired_mps:
+            return  # the speed in force, again (a periodic publisher): nothing changes
         target = self.plan.desire(clamped)
         if self.phugoid is not None:
             self.phugoid.new_desired(target if self.staged else clamped)

@@ -353,6 +353,35 @@ def test_chunk_at_time_zero_keeps_its_meaning_on_a_running_sim():
     assert (later.header.stamp.sec, later.header.stamp.nanosec) == (2, 500_000_000)
 
 
+def test_the_desired_speed_repeated_neither_hurries_a_ramp_nor_restarts_it(controller):
+    """A publisher that repeats its speed (``ros2 topic pub -r``): each message used to start the
+    ramp again from the model speed, so every repeat skipped the dwell of a step."""
+    proc, model = controller('ramp_step_mps:=1.0', 'ramp_dwell_s:=0.5',
+                             'initial_speed_mps:=11.0')
+    sim = FakeSim('lockstep')
+    changes = []
+    sim.node.create_subscription(sim.Float64, 'model_speed',
+                                 lambda m: changes.append((sim.t, m.data)), 10)
+    try:
+        assert sim.wait_for(lambda: sim.latest is not None and sim.model_speed, 20.0)
+        assert sim.wait_for(lambda: sim.speed_pub.get_subscription_count() >= 1, 10.0)
+        sim.speed_pub.publish(sim.Float64(data=14.0))
+
+        def repeat(t):
+            if round(t / 0.01) % 5 == 0:  # every 0.05 s of sim time
+                sim.speed_pub.publish(sim.Float64(data=14.0))
+
+        assert sim.run_until(8.0, 60.0, on_step=repeat), f'starved at {sim.t}'
+        sim.wait_for(lambda: False, 0.3)
+        seen = [(t, v) for t, v in changes if v != 11.0]  # (the start's 11 m/s may arrive)
+        steps = [(t, v) for i, (t, v) in enumerate(seen) if i == 0 or v != seen[i - 1][1]]
+        assert [v for _, v in steps] == [12.0, 13.0, 14.0], changes
+        gaps = np.diff([t for t, _ in steps])
+        assert np.all(gaps >= 0.5), steps  # each step flew its dwell (and its switch)
+    finally:
+        sim.close()
+
+
 def test_ramp_reaches_a_far_speed_in_steps(controller):
     proc, model = controller('ramp_step_mps:=1.0', 'ramp_dwell_s:=0.5',
                              'initial_speed_mps:=11.0')
