@@ -252,16 +252,15 @@ class ControllerNode(Node):
             return
         self._on_time(t)
         state = np.array([msg.z, msg.pitch, msg.vx, msg.vz, msg.pitch_rate], dtype=np.float64)
-        ramping = self.plan.goal_mps is not None
-        if self.phugoid.on_sample(t, state, self.switcher, ramping and not self.staged,
+        ramping = self.plan.goal_mps is not None and not self.staged  # (stages: loop on)
+        if self.phugoid.on_sample(t, state, self.switcher, ramping,
                                   self.policy.covered_until_s):
             self._dirty = True
-        if self.staged and ramping and self.phugoid.stage_done(t, self.stages):
-            target = self.plan.advance()
-            self.get_logger().info(
-                f'stage done at t={t:.3f} s (wingbeat mean {self.phugoid.beat_mean_mps:.3f} '
-                f'm/s): next {target:g} m/s toward {self.plan.desired_mps:g}')
-            self.phugoid.new_desired(target)
+        mean = self.phugoid.beat_mean_mps
+        target = self.phugoid.next_stage(t, self.plan, self.stages) if self.staged else None
+        if target is not None:
+            self.get_logger().info(f'stage done at t={t:.3f} s (wingbeat mean {mean:.3f} m/s): '
+                                   f'next {target:g} m/s toward {self.plan.desired_mps:g}')
             self._command(target)
 
     def _on_odom(self, msg: Odometry) -> None:

@@ -18,7 +18,7 @@ JOINTS_3: tuple[str, ...] = ('dihedral', 'inner_twist', 'outer_twist')
 JOINTS_6: tuple[str, ...] = tuple(f'{side}_{j}' for side in ('left', 'right') for j in JOINTS_3)
 
 
-def _check_range(name: str, value: Any, lo: float, hi: float, *, lo_open: bool = False,
+def check_range(name: str, value: Any, lo: float, hi: float, *, lo_open: bool = False,
                  integer: bool = False) -> None:
     """Raise ``ValueError`` naming ``name`` unless ``value`` is a number (an integer when
     ``integer``; never a bool or a string) in the range ``[lo, hi]`` (``(lo, hi]``)."""
@@ -152,26 +152,26 @@ class ControllerConfig:
         """Check every field's type and range (ValueError names the field and the range)."""
         _check_kind(self, ('model_path', 'speed_source'), str, 'a string')
         _check_kind(self, ('six_joints', 'closed_loop'), bool, 'a bool (true or false)')
-        _check_range('initial_speed_mps', self.initial_speed_mps, 0.0, 200.0)
-        _check_range('zero_threshold_deg', self.zero_threshold_deg, 0.0, 10.0)
-        _check_range('min_hold_s', self.min_hold_s, 0.0, 1.0, lo_open=True)
-        _check_range('sample_dt_s', self.sample_dt_s, 0.001, 0.05)
-        _check_range('horizon_s', self.horizon_s, 0.05, 10.0)
-        _check_range('publish_period_s', self.publish_period_s, 0.005, 1.0)
-        _check_range('refill_lead_s', self.refill_lead_s, 0.0, self.horizon_s)
-        _check_range('command_lead_s', self.command_lead_s, 0.0, 1.0)
-        _check_range('clock_wait_s', self.clock_wait_s, 0.0, 60.0)
-        _check_range('kp', self.kp, 0.0, 10.0)
-        _check_range('ki', self.ki, 0.0, 10.0)
-        _check_range('max_correction_mps', self.max_correction_mps, 0.0, 50.0)
-        _check_range('closed_loop_wingbeats', self.closed_loop_wingbeats, 1, 100, integer=True)
-        _check_range('closed_loop_deadband_mps', self.closed_loop_deadband_mps, 0.0, 5.0)
-        _check_range('warn_throttle_s', self.warn_throttle_s, 0.0, 3600.0)
-        _check_range('ramp_step_mps', self.ramp_step_mps, 0.0, 50.0)
-        _check_range('ramp_dwell_s', self.ramp_dwell_s, 0.0, 60.0)
-        _check_range('phugoid_stage_mps', self.phugoid_stage_mps, 0.0, 50.0)
-        _check_range('phugoid_stage_tolerance', self.phugoid_stage_tolerance, 0.0, 1.0)
-        _check_range('phugoid_stage_max_s', self.phugoid_stage_max_s, 0.0, 60.0)
+        check_range('initial_speed_mps', self.initial_speed_mps, 0.0, 200.0)
+        check_range('zero_threshold_deg', self.zero_threshold_deg, 0.0, 10.0)
+        check_range('min_hold_s', self.min_hold_s, 0.0, 1.0, lo_open=True)
+        check_range('sample_dt_s', self.sample_dt_s, 0.001, 0.05)
+        check_range('horizon_s', self.horizon_s, 0.05, 10.0)
+        check_range('publish_period_s', self.publish_period_s, 0.005, 1.0)
+        check_range('refill_lead_s', self.refill_lead_s, 0.0, self.horizon_s)
+        check_range('command_lead_s', self.command_lead_s, 0.0, 1.0)
+        check_range('clock_wait_s', self.clock_wait_s, 0.0, 60.0)
+        check_range('kp', self.kp, 0.0, 10.0)
+        check_range('ki', self.ki, 0.0, 10.0)
+        check_range('max_correction_mps', self.max_correction_mps, 0.0, 50.0)
+        check_range('closed_loop_wingbeats', self.closed_loop_wingbeats, 1, 100, integer=True)
+        check_range('closed_loop_deadband_mps', self.closed_loop_deadband_mps, 0.0, 5.0)
+        check_range('warn_throttle_s', self.warn_throttle_s, 0.0, 3600.0)
+        check_range('ramp_step_mps', self.ramp_step_mps, 0.0, 50.0)
+        check_range('ramp_dwell_s', self.ramp_dwell_s, 0.0, 60.0)
+        check_range('phugoid_stage_mps', self.phugoid_stage_mps, 0.0, 50.0)
+        check_range('phugoid_stage_tolerance', self.phugoid_stage_tolerance, 0.0, 1.0)
+        check_range('phugoid_stage_max_s', self.phugoid_stage_max_s, 0.0, 60.0)
         if self.horizon_s < 2 * self.sample_dt_s:
             raise ValueError(f'horizon_s={self.horizon_s} must be >= 2 * sample_dt_s')
         check_choice('closed_loop_mode', self.closed_loop_mode, CLOSED_LOOP_MODES)
@@ -223,8 +223,8 @@ class RecorderConfig:
         if isinstance(topics, str) or not isinstance(topics, (tuple, list)) or not all(
                 isinstance(t, str) for t in topics):
             raise ValueError(f'topics must be a list of strings, got {topics!r}')
-        _check_range('split_period_s', self.split_period_s, 0.0, 3600.0, lo_open=True)
-        _check_range('discovery_period_s', self.discovery_period_s, 0.01, 60.0)
+        check_range('split_period_s', self.split_period_s, 0.0, 3600.0, lo_open=True)
+        check_range('discovery_period_s', self.discovery_period_s, 0.01, 60.0)
         object.__setattr__(self, 'topics', tuple(t for t in topics if t))
 
 

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flap_controller.core.analysis import FlightSeries
-from flap_controller.core.config import ControllerConfig
+from flap_controller.core.config import ControllerConfig, check_range
 from flap_controller.core.phugoid import PhugoidDesign, PhugoidLoop, Tolerances, design_loop
 from flap_controller.core.speed_plan import SpeedPlan
 from flap_controller.core.switching import KinematicsSwitcher, SwitchState
@@ -68,14 +68,12 @@ class Stages:
     min_s: float = 0.5
 
     def __post_init__(self) -> None:
-        """Refuse values outside the documented ranges, naming the field."""
-        for name, value, lo, hi in (('step_mps', self.step_mps, 0.0, 50.0),
-                                    ('tolerance', self.tolerance, 0.0, 1.0),
-                                    ('max_s', self.max_s, 0.0, 60.0),
-                                    ('min_s', self.min_s, 0.0, 60.0)):
-            if not (isinstance(value, (int, float)) and math.isfinite(value)
-                    and lo <= value <= hi):
-                raise ValueError(f'{name}={value!r} outside the allowed range [{lo:g}, {hi:g}]')
+        """Refuse values outside the documented ranges, naming the field (the controller's
+        parameter check)."""
+        check_range('step_mps', self.step_mps, 0, 50)
+        check_range('tolerance', self.tolerance, 0, 1)
+        check_range('max_s', self.max_s, 0, 60)
+        check_range('min_s', self.min_s, 0, 60)
 
 
 @dataclass(frozen=True)
@@ -148,7 +146,7 @@ class PhugoidRunner:
         self.updates = 0
         self.loop_since_s: float | None = None  # the strobe at which the loop started
         self.beat_mean_mps = math.nan  # mean vx over the last wingbeat (strobe to strobe)
-        self._beat: list[float] = []
+        self._beat_sum, self._beat_n = 0.0, 0  # vx samples since the last strobe
 
     def new_desired(self, desired_mps: float) -> None:
         """A new desired speed (or a gait change): the next loop is designed afresh."""
@@ -171,6 +169,16 @@ class PhugoidRunner:
         close = abs(self.beat_mean_mps - self.desired_mps) <= stages.tolerance * self.desired_mps
         return flown >= max(stages.min_s, self.loop.design.period_s) and close
 
+    def next_stage(self, t_s: float, plan: SpeedPlan, stages: Stages) -> float | None:
+        """When the stage flown is done at ``t_s`` (``stage_done``, a ramp of ``plan`` under
+        way): the next one's model speed (``plan.advance``), whose loop this runner flies next;
+        the caller commands its gait. None otherwise."""
+        if plan.goal_mps is None or not self.stage_done(t_s, stages):
+            return None
+        target = plan.advance()
+        self.new_desired(target)
+        return target
+
     def on_sample(self, t_s: float, state: np.ndarray, switcher: KinematicsSwitcher,
                   ramping: bool, covered_until_s: float) -> bool:
         """Take one measurement; return True when a gait change was planned."""
@@ -185,17 +193,18 @@ class PhugoidRunner:
         if ramping or switcher.state_at(t_s) is not SwitchState.FLYING:
             self.loop = None
             self.loop_since_s = None
-            self._beat = []
+            self._beat_sum, self._beat_n = 0.0, 0
             return False
         period = float(switcher.target_genes[1])
         k = math.floor(t_s / period + 1e-9)
         t_k = k * period
         if not prev[0] < t_k <= t_s:
-            self._beat.append(float(x[2]))
+            self._beat_sum += float(x[2])
+            self._beat_n += 1
             return False
-        if self._beat:
-            self.beat_mean_mps = float(np.mean(self._beat))
-        self._beat = [float(x[2])]
+        if self._beat_n:
+            self.beat_mean_mps = self._beat_sum / self._beat_n
+        self._beat_sum, self._beat_n = float(x[2]), 1
         if self.loop is None:
             if switcher.segments[-1].t_start_s > t_k:
                 return False
@@ -290,11 +299,10 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
             if loop:
                 runner.on_sample(sim.t_s, y[1:], switcher,
                                  plan.goal_mps is not None and not staged, sim.t_s + horizon_s)
-                if staged and plan.goal_mps is not None and runner.stage_done(sim.t_s, stages):
-                    target = plan.advance()
-                    switcher.command(model.kinematics(target),  # type: ignore[attr-defined]
+                stage = runner.next_stage(sim.t_s, plan, stages) if staged else None
+                if stage is not None:
+                    switcher.command(model.kinematics(stage),  # type: ignore[attr-defined]
                                      sim.t_s + delay_s)
-                    runner.new_desired(target)
         done = sim.steps - start
         for i in range(done):
             rows.append((float(ts[i]), record[i, 0], record[i, 1], record[i, 3]))
