@@ -167,7 +167,11 @@ def assert_executed_continuous(sim, max_rate=40.0):
 
 @pytest.mark.parametrize('mode', ['lockstep', 'fast'])
 def test_streams_and_switches_in_sim_time(controller, mode):
-    proc, model = controller()
+    # fast mode with the lead `flap fly` gives it (fly.py): the sim runs ahead of real time, so
+    # the default 0.25 s refill lead is 50 ms of wall time at 5x, a scheduling hiccup from
+    # starving; this test checks streaming and switching, not that margin
+    fast = ('horizon_s:=1.0', 'refill_lead_s:=0.75') if mode == 'fast' else ()
+    proc, model = controller(*fast)
     sim = FakeSim(mode)
     try:
         assert sim.wait_for(lambda: sim.latest is not None and sim.active, 20.0), \
