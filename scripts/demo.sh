@@ -49,15 +49,18 @@ run_stage() {
 }
 
 # 0. gait families (demo): a seeded probe of strata of the design box; its level and nearly level
-#    gaits open min_speed's initial population (the left arm's slow family is out of its reach
-#    otherwise; max_speed, whose arm the start's family holds, would only converge early onto
-#    them). The paper's protocol starts at random.
+#    gaits open the initial population of a second min_speed run (the left arm's slow family is
+#    out of reach otherwise), beside the min_speed run from the ordinary start, which holds the
+#    cruise family's slow end and the bottom of the U (a run opened by both converges onto the
+#    slow family and loses them; max_speed, whose arm the start's family holds, would only
+#    converge early onto the seeds). The paper's protocol starts at random.
 SEEDING=()
 if [ "$MODE" = demo ]; then
   run_stage "$OUT/families" "$(stamp <(echo "families 3000 $SEED"))" \
     "gait families: Latin-hypercube probes of three strata of the design box" \
     $FLAP families --samples 3000 --seed "$SEED" --out "$OUT/families"
-  SEEDING=(--seed-gaits "$OUT/families/families.csv" --seed-experiments min_speed)
+  SEEDING=(--seed-gaits "$OUT/families/families.csv" --seed-experiments min_speed
+           --seed-mode extra_run)
 fi
 
 # 1. optimization: resumable; `flap resume` continues an interrupted run directory. The paper
@@ -66,6 +69,8 @@ fi
 #    is not kept in git) runs them from the published runs
 PUBLISHED=${FLAP_PUBLISHED:-docs/results/paper}
 s=$(stamp "$CONFIG" "$OUT/families/.stamp")
+# how the seeds enter is an input too (the paper mode has none: its stamp stays as it was)
+if [ ${#SEEDING[@]} -gt 0 ]; then s=$(stamp "$CONFIG" "$OUT/families/.stamp" <(echo "${SEEDING[@]}")); fi
 if [ "$MODE" = paper ] && [ ! -d "$OUT/optimize" ] && \
    [ "$(find "$PUBLISHED" -mindepth 3 -maxdepth 3 -name evaluations.json 2>/dev/null | wc -l)" -ge 6 ]; then
   stage "optimization: the six runs published in $PUBLISHED (no $OUT/optimize here)"
@@ -135,9 +140,9 @@ run_stage "$OUT/fly" "$(stamp "$OUT/calibration/.stamp" <(echo "$SPEEDS"))" \
 run_stage "$OUT/fly_uncalibrated" "$(stamp "$OUT/analysis/.stamp" "$OUT/analysis/model.yaml" <(echo "$SPEEDS"))" \
   "flights at $SPEEDS m/s, uncalibrated model" \
   $FLAP fly --model "$MODEL" --speeds "$SPEEDS" --jobs 2 --out "$OUT/fly_uncalibrated"
-run_stage "$OUT/fly_closed" "$(stamp "$OUT/calibration/.stamp" <(echo "$SPEEDS closed"))" \
-  "flights at $SPEEDS m/s, closed loop (120 s)" \
-  $FLAP fly --model "$CALIBRATED" --speeds "$SPEEDS" --closed-loop --duration 120 --jobs 2 \
+run_stage "$OUT/fly_closed" "$(stamp "$OUT/calibration/.stamp" <(echo "$SPEEDS closed 60"))" \
+  "flights at $SPEEDS m/s, closed loop" \
+  $FLAP fly --model "$CALIBRATED" --speeds "$SPEEDS" --closed-loop --jobs 2 \
     --out "$OUT/fly_closed"
 
 # 5. in-flight changes, open and closed loop

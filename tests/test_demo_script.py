@@ -99,7 +99,7 @@ def test_paper_mode_runs_from_published_runs_alone(tmp_path):
     assert _first(calls, 'extend')[1] == str(tmp_path / 'pub')
 
 
-def test_demo_mode_seeds_min_speed_with_the_families_and_skips_what_is_up_to_date(tmp_path):
+def test_demo_mode_seeds_a_min_speed_run_with_the_families_and_skips_what_is_up_to_date(tmp_path):
     calls = _run(tmp_path)
     names = [c[0] for c in calls]
     out = str(tmp_path / 'out')
@@ -107,6 +107,7 @@ def test_demo_mode_seeds_min_speed_with_the_families_and_skips_what_is_up_to_dat
     opt = _first(calls, 'optimize')
     assert opt[opt.index('--seed-gaits') + 1] == f'{out}/families/families.csv'
     assert opt[opt.index('--seed-experiments') + 1] == 'min_speed'
+    assert opt[opt.index('--seed-mode') + 1] == 'extra_run'  # beside an unseeded min_speed
     assert _first(calls, 'extend')[1] == f'{out}/optimize'
     assert '--evaluations' not in _first(calls, 'baseline')  # the evaluations NSGA-II spent
     memory = [c for c in calls if c[0] == 'memory']

@@ -17,7 +17,13 @@ from pathlib import Path
 from typing import Any
 
 from flap_optimizer.core.backend import Backend, BackendUnavailable
-from flap_optimizer.core.config import BACKENDS, EXPERIMENTS, ExperimentConfig, load_config
+from flap_optimizer.core.config import (
+    BACKENDS,
+    EXPERIMENTS,
+    SEED_MODES,
+    ExperimentConfig,
+    load_config,
+)
 from flap_optimizer.core.runner import RunSummary
 
 LOG = logging.getLogger(__name__)
@@ -55,6 +61,10 @@ def register_optimize(subparsers: Any) -> None:
                         "the runs' initial populations (implies initial_population: seeded)")
     p.add_argument('--seed-experiments', metavar='EXPERIMENT,...',
                    help='only these experiments start from --seed-gaits (default: all)')
+    p.add_argument('--seed-mode', choices=SEED_MODES,
+                   help='join: the seed gaits open every run of those experiments; extra_run: '
+                        'those experiments get one more run, opened by them, beside runs that '
+                        'never see them (default: config, join)')
     p.set_defaults(func=optimize)
 
 
@@ -97,6 +107,7 @@ def optimize(args: argparse.Namespace) -> int:
     if args.seed_experiments:
         config = config.with_overrides(algorithm__seed_experiments=tuple(
             e.strip() for e in args.seed_experiments.split(',') if e.strip()))
+    config = config.with_overrides(algorithm__seed_mode=args.seed_mode)
     return execute(config, Path(args.out), resume=False, namespaces=_namespaces(args),
                    instances=args.instances)
 

@@ -127,3 +127,38 @@ def test_seed_gaits_open_only_the_named_experiments_populations(tmp_path):
     fast = build_algorithm(config, 7, 'max_speed').initialization.sampling
     assert np.array_equal(slow[:8], seeds)
     assert np.array_equal(fast, seeded_population(40, 7))  # no seed gaits for max_speed
+
+
+def test_extra_run_seed_mode_adds_a_seeded_run_beside_unseeded_ones(tmp_path):
+    from flap_optimizer.core.backend import LocalBackend
+    from flap_optimizer.core.config import ExperimentConfig
+    from flap_optimizer.core.experiment import run_all
+    from flap_optimizer.core.runner import build_algorithm
+
+    run_families(SlowFamily(), FamilySettings(samples_per_stratum=100, seeds=8, seed=2), tmp_path)
+    seeds = load_seed_gaits(tmp_path / 'families.csv')
+    config = ExperimentConfig().with_overrides(
+        algorithm__population=8, algorithm__generations=1, algorithm__initial_population='seeded',
+        algorithm__seed_gaits=str(tmp_path / 'families.csv'),
+        algorithm__seed_experiments=['min_speed'], algorithm__seed_mode='extra_run',
+        protocol__duration_s=2.0, protocol__window_s=0.5, runs__runs=1,
+        evaluation__backend='local', evaluation__threads=1)
+    assert list(config.run_indices('min_speed')) == [0, 1]
+    assert list(config.run_indices('max_speed')) == [0]
+    ordinary = build_algorithm(config, 7, 'min_speed', 0).initialization.sampling
+    extra = build_algorithm(config, 7, 'min_speed', 1).initialization.sampling
+    assert np.array_equal(ordinary, seeded_population(8, 7))  # the ordinary run never sees them
+    assert np.array_equal(extra[:2], seeds[:2])  # SEED_GAIT_SHARE of 8 gaits
+    # the join mode (the default) keeps one run, opened by the seeds
+    join = config.with_overrides(algorithm__seed_mode='join')
+    assert list(join.run_indices('min_speed')) == [0]
+    assert np.array_equal(build_algorithm(join, 7, 'min_speed', 0).initialization.sampling[:2],
+                          seeds[:2])
+    out = tmp_path / 'out'
+    run_all(config, out, LocalBackend(1))
+    runs = sorted(str(p.relative_to(out)) for p in out.glob('*/run*'))
+    assert runs == ['max_speed/run0', 'min_speed/run0', 'min_speed/run1']
+    meta = [json.loads((out / r / 'run.json').read_text()) for r in runs]
+    assert [m['seed_gaits_sha256'] is not None for m in meta] == [False, False, True]
+    with pytest.raises(ValueError, match="algorithm.seed_mode='both' not one of"):
+        config.with_overrides(algorithm__seed_mode='both')

@@ -148,9 +148,14 @@ def closed_loop_section(lines: list[str], root: Path, paper: dict[float, tuple[f
         return
     open_loop = {number(r.get('desired_mps')): r
                  for r in read_csv(root / 'fly' / 'speed_table.csv')}
+    def seconds(column: str) -> str:
+        values = sorted({round(v) for r in closed if math.isfinite(v := number(r.get(column)))})
+        return '/'.join(str(v) for v in values) or '?'
+
     lines += ['### Closed loop at constant desired speed', '',
-              '`fly_closed/`: the calibrated model with the speed loop on, 120 s flights, the '
-              'error over the last 20 s.', '',
+              '`fly_closed/`: the calibrated model with the speed loop on, '
+              f'{seconds("sim_time_s")} s flights, the error over the last '
+              f'{seconds("window_s")} s.', '',
               '| desired m/s | closed loop mean m/s | closed loop error % | altitude change m | '
               'open loop error % | paper error % (open loop) |', '|---|---|---|---|---|---|']
     for r in closed:

@@ -87,8 +87,10 @@ def test_report_shows_the_search_stages(tmp_path):
     closed = tmp_path / 'fly_closed'
     closed.mkdir()
     (closed / 'speed_table.csv').write_text(
-        'desired_mps,mean_mps,abs_error_pct,altitude_change_m\n8,8.02,0.25,-0.5\n')
+        'desired_mps,mean_mps,abs_error_pct,altitude_change_m,window_s,sim_time_s\n'
+        '8,8.02,0.25,-0.5,19.9,60.0\n')
     text = write_report(tmp_path).read_text()
+    assert 'speed loop on, 60 s flights, the error over the last 20 s.' in text
     assert '| slow_flight | 3000 | 1200 | 6 | 8.70 – 15.10 | 6 (6) |' in text
     assert '| fast | 3 | 2 | 29.90 | no level gait at 30.5 m/s | 2880 |' in text
     assert '| slow | 1 | 0 | – | no level gait at 6.5 m/s | 960 |' in text

@@ -28,6 +28,9 @@ from flap_sim.core.protocol import INITIAL_SPEED_RANGE_MPS, EvaluationProtocol
 EXPERIMENTS: tuple[str, ...] = ('max_speed', 'min_speed')
 BACKENDS: tuple[str, ...] = ('ros', 'local')
 INITIAL_POPULATIONS: tuple[str, ...] = ('random', 'seeded')
+#: how seed gaits enter the seed experiments: 'join' every run's initial population, or
+#: 'extra_run': one more run (numbered after the ordinary ones) starts from them
+SEED_MODES: tuple[str, ...] = ('join', 'extra_run')
 
 
 def _store_int(obj: Any, attr: str, where: str, lo: int, hi: int) -> None:
@@ -53,6 +56,9 @@ class AlgorithmConfig:
     seed_gaits: str = ''
     #: the experiments whose runs the seed gaits join (empty: every experiment)
     seed_experiments: tuple[str, ...] = ()
+    #: 'join': the seed gaits open every run of those experiments; 'extra_run': those
+    #: experiments get one run more, opened by the seed gaits, beside runs that never see them
+    seed_mode: str = 'join'
 
     def __post_init__(self) -> None:
         """Validate; errors name the field and its allowed range."""
@@ -75,6 +81,8 @@ class AlgorithmConfig:
             raise ValueError(f'algorithm.seed_gaits={self.seed_gaits!r} must be a file path')
         if self.seed_gaits and self.initial_population != 'seeded':
             raise ValueError('algorithm.seed_gaits needs algorithm.initial_population: seeded')
+        check_choice('algorithm.seed_mode', self.seed_mode, SEED_MODES)
+
 
 
 @dataclass(frozen=True)
@@ -199,6 +207,21 @@ class ExperimentConfig:
         """Validate the aircraft path type."""
         if self.aircraft is not None and not isinstance(self.aircraft, str):
             raise ValueError(f'aircraft must be a path or null, got {self.aircraft!r}')
+
+    def seeded_run(self, experiment: str, run: int) -> bool:
+        """Whether run ``run`` of ``experiment`` starts from the seed gaits."""
+        alg = self.algorithm
+        if not alg.seed_gaits or (alg.seed_experiments and
+                                  experiment not in alg.seed_experiments):
+            return False
+        return run >= self.runs.runs if alg.seed_mode == 'extra_run' else True
+
+    def run_indices(self, experiment: str) -> range:
+        """The runs of ``experiment``: ``runs.runs`` of them, and in 'extra_run' seed mode one
+        more for an experiment the seed gaits open."""
+        extra = (self.algorithm.seed_mode == 'extra_run' and
+                 self.seeded_run(experiment, self.runs.runs))
+        return range(self.runs.runs + int(extra))
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form (YAML/JSON) that :func:`config_from_mapping` reads back."""

@@ -55,7 +55,7 @@ def run_all(config: ExperimentConfig, out_dir: Path, backend: Backend, *, resume
         check_resumable(config, out_dir)
     summaries: list[RunSummary] = []
     for experiment in config.runs.experiments:
-        for k in range(config.runs.runs):
+        for k in config.run_indices(experiment):
             if should_stop is not None and should_stop():
                 return summaries
             exists = (run_dir(out_dir, experiment, k) / CHECKPOINT_NAME).exists()
@@ -75,7 +75,7 @@ def check_resumable(config: ExperimentConfig, out_dir: Path) -> None:
 
     found = False
     for experiment in config.runs.experiments:
-        for k in range(config.runs.runs):
+        for k in config.run_indices(experiment):
             d = run_dir(out_dir, experiment, k)
             if d.exists() and any(d.iterdir()):
                 state = load_checkpoint(d / CHECKPOINT_NAME)  # raises a clear ValueError

@@ -65,16 +65,18 @@ def _file_sha256(path: str) -> str | None:
         return None
 
 
-def build_algorithm(config: ExperimentConfig, seed: int, experiment: str = '') -> NSGA2:
+def build_algorithm(config: ExperimentConfig, seed: int, experiment: str = '',
+                    run: int = 0) -> NSGA2:
     """NSGA-II with the configured SBX / polynomial mutation and initial population.
 
     The seed gaits (``algorithm.seed_gaits``) join the initial population of the experiments
-    named in ``algorithm.seed_experiments`` (all of them when it is empty).
+    named in ``algorithm.seed_experiments`` (all of them when it is empty): of every run, or in
+    'extra_run' seed mode of the one run added for them (``ExperimentConfig.seeded_run``).
     """
     alg = config.algorithm
     if alg.initial_population == 'seeded':
-        wanted = not alg.seed_experiments or experiment in alg.seed_experiments
-        gaits = load_seed_gaits(alg.seed_gaits) if alg.seed_gaits and wanted else None
+        wanted = config.seeded_run(experiment, run)
+        gaits = load_seed_gaits(alg.seed_gaits) if wanted else None
         sampling: Any = seeded_population(alg.population, seed, seed_gaits=gaits)
     else:
         sampling = FloatRandomSampling()
@@ -126,7 +128,7 @@ class Run:
 
     # ------------------------------------------------------------------ state
     def _fresh_state(self) -> dict[str, Any]:
-        algorithm = build_algorithm(self.config, self.seed, self.experiment)
+        algorithm = build_algorithm(self.config, self.seed, self.experiment, self.run)
         algorithm.setup(self.problem)
         return {'experiment': self.experiment, 'run': self.run, 'seed': self.seed,
                 'master_seed': self.config.runs.master_seed, 'config': self.config.to_dict(),
@@ -250,7 +252,9 @@ class Run:
                     'objectives': ['-speed_mps' if self.experiment == 'max_speed'
                                    else 'speed_mps', 'power_w'],
                     **self.config.hypervolume.__dict__},
-                'seed_gaits_sha256': _file_sha256(self.config.algorithm.seed_gaits),
+                'seed_gaits_sha256': (_file_sha256(self.config.algorithm.seed_gaits)
+                                      if self.config.seeded_run(self.experiment, self.run)
+                                      else None),
                 'backend': self.backend.name, 'config': self.config.to_dict(),
                 'timing': state['timing'].as_dict(), **provenance()}
         tmp = self.dir / 'run.json.tmp'
