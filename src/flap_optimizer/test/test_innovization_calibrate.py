@@ -176,3 +176,38 @@ def test_cli_calibrates_several_models_into_one_piecewise_model(tmp_path):
     assert isinstance(combined, PiecewiseGaitModel) and len(combined.pieces) == 2
     assert all(p.calibration is not None for p in combined.pieces)
     assert (tmp_path / 'pwcal' / 'piece1' / 'calibration.csv').is_file()
+
+
+def test_a_piece_that_flies_nothing_is_left_out_and_said_so(tmp_path, monkeypatch):
+    import json
+
+    from flap_controller.core.gait_model import PiecewiseGaitModel
+    from flap_controller.core.gait_model_file import save_gait_model
+    from flap_optimizer.innovization import baseline
+
+    monkeypatch.setattr(baseline, 'default_evaluator', lambda *a, **k: Evaluator())
+    crash = GaitModel((12.2, 12.8), _model().parameters)  # all inside the crash band
+    good = GaitModel((14.0, 16.0), _model().parameters)
+    save_gait_model(PiecewiseGaitModel((crash, good), {}), tmp_path / 'pw.yaml')
+    parser = argparse.ArgumentParser()
+    register_calibrate(parser.add_subparsers())
+    args = parser.parse_args(['calibrate', str(tmp_path / 'pw.yaml'), '--out',
+                              str(tmp_path / 'cal'), '--points', '3'])
+    assert args.func(args) == 0
+    pieces = json.loads((tmp_path / 'cal' / 'calibration.json').read_text())['pieces']
+    assert [p['kept'] for p in pieces] == [False, True]
+    assert 'only 0 of 3 model gaits fly' in pieces[0]['reason']
+    assert pieces[1]['speed_domain_mps'] == pytest.approx([0.8 * 14 + 1, 0.8 * 16 + 1])
+    # the evidence is kept, no model is written for the piece, the others are calibrated
+    assert len((tmp_path / 'cal' / 'piece0' / 'calibration.csv').read_text().splitlines()) == 4
+    assert not (tmp_path / 'cal' / 'piece0' / 'model.yaml').exists()
+    model = load_gait_model(tmp_path / 'cal' / 'model.yaml')
+    assert not isinstance(model, PiecewiseGaitModel) and model.calibration is not None
+    assert model.speed_domain_mps == pytest.approx((12.2, 13.8))
+    # every piece flying nothing is an error naming each
+    save_gait_model(PiecewiseGaitModel((crash, crash), {}), tmp_path / 'bad.yaml')
+    args = parser.parse_args(['calibrate', str(tmp_path / 'bad.yaml'), '--out',
+                              str(tmp_path / 'bad'), '--points', '3'])
+    with pytest.raises(ValueError, match='no piece of the model could be calibrated: piece 0: '
+                                         'only 0 of 3 .*; piece 1: only 0 of 3'):
+        args.func(args)

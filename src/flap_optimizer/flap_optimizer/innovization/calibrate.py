@@ -17,6 +17,11 @@ that climbs or dives tens of metres flies some mean speed too, and a demo model'
 arguments 25.3-26.7 m/s (bands 32-44 m, mean speeds 20.7-23.2 m/s): the inverse picked 26.8
 for 25 m/s, where the next steady flights lie, and that gait flew 26.6 m/s (6.6 %) while the
 uncalibrated argument 25 flew 24.8.
+
+A piecewise model is calibrated piece by piece (``flap calibrate``); a piece whose gaits fly
+fewer than two such flights (``CalibrationError``) is left out of the calibrated model and said
+so in ``calibration.json``, with its flights kept as evidence, instead of failing the others:
+its branch's fit does not fly, so the controller should not fly it either.
 """
 
 from __future__ import annotations
@@ -36,6 +41,15 @@ from flap_sim.core.protocol import STATUS_INVALID, EvaluationProtocol
 #: Largest altitude band over the window (m) of a flight the calibration uses: the limit the
 #: constant-speed flights are held to (within 5 m over the window).
 MAX_BAND_M = 5.0
+
+
+class CalibrationError(ValueError):
+    """Too few of a model's gaits fly a steady flight to calibrate it; ``rows`` holds every
+    flight (``calibrate_model``'s rows) as evidence."""
+
+    def __init__(self, message: str, rows: list[dict[str, Any]]) -> None:
+        super().__init__(message)
+        self.rows = rows
 
 
 def calibrate_model(model: GaitModel, evaluator: Evaluator, protocol: EvaluationProtocol,
@@ -58,9 +72,14 @@ def calibrate_model(model: GaitModel, evaluator: Evaluator, protocol: Evaluation
     results = list(evaluator(genes))
     valid = tuple(r.status != STATUS_INVALID and math.isfinite(r.speed_mps)
                   and r.altitude_band_m <= max_band_m for r in results)
+    rows = [{'argument_mps': float(a), 'speed_mps': float(r.speed_mps),
+             'power_w': float(r.power_w), 'altitude_band_m': float(r.altitude_band_m),
+             'status': r.status, 'valid': ok}
+            for a, r, ok in zip(arguments, results, valid, strict=True)]
     if sum(valid) < 2:
-        raise ValueError(f'only {sum(valid)} of {points} model gaits fly a valid flight with an '
-                         f'altitude band of at most {max_band_m:g} m: cannot calibrate')
+        raise CalibrationError(f'only {sum(valid)} of {points} model gaits fly a valid flight '
+                               f'with an altitude band of at most {max_band_m:g} m: cannot '
+                               'calibrate', rows)
     speed = tuple(float(r.speed_mps) if ok else 0.0
                   for r, ok in zip(results, valid, strict=True))
     flown = [v for v, ok in zip(speed, valid, strict=True) if ok]
@@ -72,10 +91,6 @@ def calibrate_model(model: GaitModel, evaluator: Evaluator, protocol: Evaluation
                                           'initial_speed_mps': protocol.initial_speed_mps})
     calibrated = GaitModel((min(flown), max(flown)), model.parameters, metadata,
                            (tuple(float(a) for a in arguments), speed, valid))
-    rows = [{'argument_mps': float(a), 'speed_mps': float(r.speed_mps),
-             'power_w': float(r.power_w), 'altitude_band_m': float(r.altitude_band_m),
-             'status': r.status, 'valid': ok}
-            for a, r, ok in zip(arguments, results, valid, strict=True)]
     return calibrated, rows
 
 

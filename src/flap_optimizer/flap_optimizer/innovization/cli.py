@@ -293,7 +293,11 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     from flap_controller.core.gait_model import GaitModel, PiecewiseGaitModel
     from flap_controller.core.gait_model_file import load_gait_model, save_gait_model
     from flap_optimizer.innovization.baseline import default_evaluator
-    from flap_optimizer.innovization.calibrate import calibrate_model, write_calibration_csv
+    from flap_optimizer.innovization.calibrate import (
+        CalibrationError,
+        calibrate_model,
+        write_calibration_csv,
+    )
     from flap_optimizer.innovization.figures import plot_calibration
 
     protocol = _protocol(args)
@@ -304,29 +308,51 @@ def _run_calibrate(args: argparse.Namespace) -> int:
             sources += [(f'{path} piece {k}', p) for k, p in enumerate(loaded.pieces)]
         else:
             sources.append((str(path), loaded))
-    pieces = []
-    for i, (path, model) in enumerate(sources):
+    for path, model in sources:
         if model.calibration is not None:
             raise ValueError(f'{path}: already calibrated; calibrate its source model instead')
+    pieces = []
+    report: list[dict[str, Any]] = []
+    for i, (path, model) in enumerate(sources):
         out = args.out if len(sources) == 1 else args.out / f'piece{i}'
-        calibrated, rows = calibrate_model(
-            model, default_evaluator(protocol, args.threads), protocol, points=args.points,
-            **({} if args.max_band is None else {'max_band_m': args.max_band}))
+        entry: dict[str, Any] = {'piece': i, 'source': path,
+                                 'fit_speed_domain_mps': list(model.speed_domain_mps)}
+        report.append(entry)
+        try:
+            calibrated, rows = calibrate_model(
+                model, default_evaluator(protocol, args.threads), protocol, points=args.points,
+                **({} if args.max_band is None else {'max_band_m': args.max_band}))
+        except CalibrationError as err:
+            if len(sources) == 1:
+                raise
+            out.mkdir(parents=True, exist_ok=True)
+            write_calibration_csv(err.rows, out / 'calibration.csv')
+            entry.update(kept=False, reason=str(err))
+            print(f'{path}: left out of the calibrated model ({err}); its flights: '
+                  f'{out}/calibration.csv')
+            continue
+        entry.update(kept=True, speed_domain_mps=list(calibrated.speed_domain_mps))
         out.mkdir(parents=True, exist_ok=True)
         save_gait_model(calibrated, out / 'model.yaml')
         write_calibration_csv(rows, out / 'calibration.csv')
         plot_calibration(rows, calibrated, out / 'calibration.png')
         lo, hi = calibrated.speed_domain_mps
-        kept = sum(1 for r in rows if r['valid'])
-        print(f'calibrated {path}: {kept}/{len(rows)} gaits fly, domain {lo:.2f}-{hi:.2f} '
+        flying = sum(1 for r in rows if r['valid'])
+        print(f'calibrated {path}: {flying}/{len(rows)} gaits fly, domain {lo:.2f}-{hi:.2f} '
               f'm/s (fitted on {model.speed_domain_mps[0]:.2f}-'
               f'{model.speed_domain_mps[1]:.2f}); wrote {out}/model.yaml')
         pieces.append(calibrated)
-    if len(pieces) > 1:
-        combined = PiecewiseGaitModel(tuple(pieces), {'sources': [p for p, _ in sources]})
+    if len(sources) > 1:
+        (args.out / 'calibration.json').write_text(json.dumps({'pieces': report}, indent=2)
+                                                   + '\n')
+        if not pieces:
+            raise ValueError('no piece of the model could be calibrated: ' + '; '.join(
+                f"piece {e['piece']}: {e['reason']}" for e in report))
+        combined = (pieces[0] if len(pieces) == 1 else PiecewiseGaitModel(
+            tuple(pieces), {'sources': [e['source'] for e in report if e['kept']]}))
         save_gait_model(combined, args.out / 'model.yaml')
-        print(f'piecewise model of {len(pieces)} pieces: ' + ', '.join(
-            f'{p.speed_domain_mps[0]:.2f}-{p.speed_domain_mps[1]:.2f}' for p in combined.pieces)
+        print(f'calibrated model of {len(pieces)} of {len(sources)} pieces: ' + ', '.join(
+            f'{p.speed_domain_mps[0]:.2f}-{p.speed_domain_mps[1]:.2f}' for p in pieces)
             + f' m/s; wrote {args.out}/model.yaml')
     return 0
 
