@@ -163,6 +163,25 @@ def _analysis_section(lines: list[str], out: Path, root: Path) -> None:
     report_search.front_check_section(lines, root)
 
 
+def _calibration_figures(lines: list[str], out: Path, cal: Path) -> None:
+    """The calibration figure, or one per piece of a piecewise model, and which pieces the
+    calibration left out and why (``calibration.json``)."""
+    pieces = (read_json(cal / 'calibration.json') or {}).get('pieces') or []
+    if not pieces:
+        image(lines, out, cal / 'calibration.png', 'Model calibration')
+        return
+    for p in pieces:
+        lo, hi = (number(v) for v in (p.get('fit_speed_domain_mps') or [math.nan] * 2))
+        k = p.get('piece')
+        if p.get('kept'):
+            image(lines, out, cal / f'piece{k}' / 'calibration.png',
+                  f'Calibration of piece {k} (fitted on {lo:.2f} – {hi:.2f} m/s)')
+        else:
+            lines += [f'Piece {k} of the model (fitted on {lo:.2f} – {hi:.2f} m/s) is left out '
+                      f'of the calibrated model: {p.get("reason", "?")} (its flights: '
+                      f'`calibration/piece{k}/calibration.csv`).', '']
+
+
 def _flight_section(lines: list[str], out: Path, root: Path) -> None:
     fly = root / 'fly'
     lines.append('## 3. Open-loop controller at constant desired speed (paper Fig. 3)')
@@ -178,7 +197,7 @@ def _flight_section(lines: list[str], out: Path, root: Path) -> None:
                      '11 m/s, last 20 s), so inside the domain the calibrated error is small by '
                      'construction; the in-flight changes below are the harder test.')
         lines.append('')
-        image(lines, out, root / 'calibration' / 'calibration.png', 'Model calibration')
+        _calibration_figures(lines, out, root / 'calibration')
     if domain:
         lines.append(f'The speed model is valid over {domain[0]:.2f} – {domain[1]:.2f} m/s (the '
                      'speeds its gaits fly); the controller clamps a desired speed '

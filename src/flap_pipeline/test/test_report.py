@@ -121,3 +121,24 @@ def test_report_of_calibrated_flights_shows_the_uncalibrated_column(tmp_path):
     assert '| 8 | 9.10 | 13.8 | -2.00 | 35.0 | 10.15 | 27.0 |' in text
     assert '| 11 | 11.05 | 0.5 | 0.10 | – | 11.23 | 2.0 |' in text
     assert 'nan' not in text.lower()
+
+
+def test_report_shows_each_calibrated_piece_and_the_pieces_left_out(tmp_path):
+    import json
+
+    _pipeline(tmp_path)
+    cal = tmp_path / 'calibration'
+    (cal / 'piece1').mkdir(parents=True)
+    (cal / 'model.yaml').write_text('speed_domain_mps: [10.2, 26.5]\n')
+    (cal / 'piece1' / 'calibration.png').write_bytes(b'png')
+    (cal / 'calibration.json').write_text(json.dumps({'pieces': [
+        {'piece': 0, 'kept': False, 'fit_speed_domain_mps': [6.57, 7.67],
+         'reason': 'only 0 of 81 model gaits fly a valid flight'},
+        {'piece': 1, 'kept': True, 'fit_speed_domain_mps': [9.83, 28.0],
+         'speed_domain_mps': [10.2, 26.5]}]}))
+    text = write_report(tmp_path).read_text()
+    assert ('Piece 0 of the model (fitted on 6.57 – 7.67 m/s) is left out of the calibrated '
+            'model: only 0 of 81 model gaits fly a valid flight (its flights: '
+            '`calibration/piece0/calibration.csv`).') in text
+    assert '![Calibration of piece 1 (fitted on 9.83 – 28.00 m/s)](calibration/piece1/' in text
+    assert 'calibration.png missing' not in text
