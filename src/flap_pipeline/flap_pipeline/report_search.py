@@ -22,10 +22,15 @@ def families_section(lines: list[str], root: Path) -> None:
     meta = read_json(root / 'families' / 'families.json')
     if meta is None:
         return
+    seeded = sorted(f'{p.parent.parent.name}/{p.parent.name}'
+                    for p in (root / 'optimize').glob('*/run*/run.json')
+                    if (read_json(p) or {}).get('seed_gaits_sha256'))
+    where = (f"the initial population of {', '.join(seeded)}" if seeded else
+             'no run here (no run.json of optimize/ records them)')
     lines += ['### Gait families (seeds of the searches)', '',
               'Latin-hypercube probes of three strata of the design box '
               '(`flap_optimizer/core/families.py` says why these); the level and nearly level '
-              "gaits found open both searches' initial populations.", '',
+              f'gaits found open {where}.', '',
               '| stratum | gaits | flew 60 s | level | level speeds m/s | seeds (level) |',
               '|---|---|---|---|---|---|']
     for o in meta.get('outcomes', []):

@@ -50,6 +50,10 @@ def test_report_of_a_missing_directory_is_a_clear_error(tmp_path):
 
 def test_report_shows_the_search_stages(tmp_path):
     _pipeline(tmp_path)
+    seeded = tmp_path / 'optimize' / 'min_speed' / 'run1'
+    seeded.mkdir(parents=True)
+    (seeded / 'run.json').write_text(json.dumps({'experiment': 'min_speed', 'run': 1,
+                                                 'seed_gaits_sha256': 'ab' * 32}))
     (tmp_path / 'families').mkdir()
     (tmp_path / 'families' / 'families.json').write_text(json.dumps({
         'evaluations': 9000, 'wall_s': 30.0, 'outcomes': [
@@ -92,6 +96,7 @@ def test_report_shows_the_search_stages(tmp_path):
     text = write_report(tmp_path).read_text()
     assert 'speed loop on, 60 s flights, the error over the last 20 s.' in text
     assert '| slow_flight | 3000 | 1200 | 6 | 8.70 – 15.10 | 6 (6) |' in text
+    assert 'gaits found open the initial population of min_speed/run1.' in text
     assert '| fast | 3 | 2 | 29.90 | no level gait at 30.5 m/s | 2880 |' in text
     assert '| slow | 1 | 0 | – | no level gait at 6.5 m/s | 960 |' in text
     assert '4 points from 9.00 to 12.00 m/s; 2 slower than the minimum-power speed' in text
