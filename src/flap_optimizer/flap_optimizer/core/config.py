@@ -84,7 +84,6 @@ class AlgorithmConfig:
         check_choice('algorithm.seed_mode', self.seed_mode, SEED_MODES)
 
 
-
 @dataclass(frozen=True)
 class RunsConfig:
     """Which experiments, how many independent runs each, and the master seed."""
