@@ -27,9 +27,13 @@ import math
 import random
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from flap_controller.core import analysis
 from flap_controller.core.schedule import parse_schedule, parse_speeds
+
+if TYPE_CHECKING:
+    from flap_controller.core.gait_model import AnyGaitModel
 
 PAPER_SPEEDS = '8,10,11,13,15,20,25'
 #: Exit code of an interrupted ``flap fly`` (128 + SIGINT, as a shell reports Ctrl-C).
@@ -61,7 +65,7 @@ def _fly(args: argparse.Namespace) -> int:
         raise ValueError(f'--model {str(model)!r} is not a file')
     from flap_controller.core.gait_model_file import load_gait_model
 
-    load_gait_model(model)  # fail early with a clear message
+    gait_model = load_gait_model(model)  # fail early with a clear message
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
@@ -92,6 +96,10 @@ def _fly(args: argparse.Namespace) -> int:
                         schedule=[(0.0, v)], duration_s=duration, domain_id=d,
                         **common)  # type: ignore[arg-type]
              for v, d in zip(speeds, _domains(len(speeds)), strict=True)]
+    for spec in specs:
+        note = steady_gap_note(gait_model, spec.schedule[0][1])
+        if note:
+            spec.add_note(note)
     bags = run_flights(specs, args.jobs)
     flights = []
     rows = []
@@ -105,6 +113,16 @@ def _fly(args: argparse.Namespace) -> int:
     analysis.plot_speed_traces(flights, out / 'speed_traces.png')
     print((out / 'speed_table.md').read_text(), end='')
     return 0
+
+
+def steady_gap_note(model: AnyGaitModel, speed_mps: float) -> str:
+    """The speed table's note for a desired speed no steady calibration flight of ``model``
+    brackets (``steady_gap``): the model flies the nearest one's gait; '' otherwise."""
+    gap = model.steady_gap(speed_mps)
+    if gap is None:
+        return ''
+    return (f'no steady calibration flight between {gap[0]:.2f} and {gap[1]:.2f} m/s: the '
+            'nearest is flown')
 
 
 def analyze_schedule(bag: Path, out: Path, window_s: float, band: float,

@@ -221,6 +221,18 @@ def test_calibrated_model_interpolates_adjacent_valid_measurements_only(tmp_path
         np.testing.assert_array_equal(loaded.kinematics(v), model.kinematics(v))
 
 
+def test_steady_gap_names_the_steady_flights_around_an_unbracketed_speed():
+    model = _calibrated()
+    # 11.4 lies between the steady 11 and 12 m/s flights, which are not adjacent (argument 10
+    # crashed between them): no gait of the model was measured to fly it
+    assert model.steady_gap(11.4) == (11.0, 12.0)
+    assert model.steady_gap(11.0) is None and model.steady_gap(10.5) is None  # bracketed
+    assert model.steady_gap(3.0) is None  # clamped to 7, a measured speed
+    assert _model().steady_gap(11.4) is None  # uncalibrated: nothing measured
+    pieces = PiecewiseGaitModel((model, GaitModel((20.0, 25.0), _model().parameters)))
+    assert pieces.steady_gap(11.4) == (11.0, 12.0) and pieces.steady_gap(22.0) is None
+
+
 @pytest.mark.parametrize('calibration, text', [
     (((7.0, 8.0), (7.0, 20.0), (True, False)), 'at least 2 valid points'),
     (((7.0, 7.0), (7.0, 20.0), (True, True)), 'argument_mps must be strictly increasing'),
@@ -289,3 +301,11 @@ def test_piecewise_model_rejects_what_it_cannot_fly(tmp_path):
     data['pieces'][1] = model_to_dict(PiecewiseGaitModel((one, one)))
     with pytest.raises(ValueError, match='must not itself have pieces'):
         load_gait_model(_write(tmp_path, data))
+
+
+def test_flap_fly_notes_a_speed_no_steady_calibration_flight_brackets():
+    from flap_controller.commands import steady_gap_note
+
+    assert steady_gap_note(_calibrated(), 11.4) == (
+        'no steady calibration flight between 11.00 and 12.00 m/s: the nearest is flown')
+    assert steady_gap_note(_calibrated(), 10.5) == '' and steady_gap_note(_model(), 11.4) == ''

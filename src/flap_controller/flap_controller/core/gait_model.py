@@ -149,6 +149,26 @@ class GaitModel:
             best = argument[k]
         return float(best)
 
+    def steady_gap(self, speed_mps: float) -> tuple[float, float] | None:
+        """The measured speeds (slower, faster) of the calibration's steady flights either side
+        of ``speed_mps`` (clamped) when no two adjacent steady flights bracket it: no gait of
+        the model was measured to fly it steadily, and ``argument`` flies the nearest. None
+        when uncalibrated or bracketed."""
+        v, _ = self.clamp_speed(speed_mps)
+        if self.calibration is None:
+            return None
+        _, speed, valid = self.calibration
+        for i in range(len(speed) - 1):
+            if valid[i] and valid[i + 1] and min(speed[i], speed[i + 1]) <= v <= max(
+                    speed[i], speed[i + 1]):
+                return None
+        flown = [s for s, ok in zip(speed, valid, strict=True) if ok]
+        below = [s for s in flown if s < v]
+        above = [s for s in flown if s > v]
+        if not below or not above:
+            return None
+        return max(below), min(above)
+
     def clamp_speed(self, speed_mps: float) -> tuple[float, bool]:
         """Clamp ``speed_mps`` into the domain; return ``(clamped, was_clamped)``.
 
@@ -231,6 +251,10 @@ class PiecewiseGaitModel:
     def kinematics(self, speed_mps: float) -> np.ndarray:
         """The flying piece's 8 genes for ``speed_mps`` (see ``GaitModel.kinematics``)."""
         return self.piece(speed_mps).kinematics(speed_mps)
+
+    def steady_gap(self, speed_mps: float) -> tuple[float, float] | None:
+        """The flying piece's ``GaitModel.steady_gap``."""
+        return self.piece(speed_mps).steady_gap(speed_mps)
 
     def edge_toward(self, current_mps: float, target_mps: float) -> float | None:
         """Where a change from ``current_mps`` to ``target_mps`` leaves the current piece: its
