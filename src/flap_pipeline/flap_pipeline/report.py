@@ -226,6 +226,11 @@ def _flight_section(lines: list[str], out: Path, root: Path) -> None:
                 f" | {fmt(row.get('altitude_change_m'))} |{cell}"
                 f" {paper[0] if paper else '–'} | {paper[1] if paper else '–'} |")
         lines.append('')
+        notes = [f"{float(r.get('desired_mps', 'nan')):g} m/s: {r['note']}" for r in rows
+                 if r.get('note')]
+        if notes:
+            lines += ['Notes of the flights (`fly/speed_table.csv`): ' + '; '.join(notes) + '.',
+                      '']
     image(lines, out, fly / 'speed_traces.png', 'Speed traces')
     report_search.closed_loop_section(lines, root, PAPER_SPEED_TABLE)
     trans = root / 'transitions'

@@ -121,8 +121,13 @@ def test_report_of_calibrated_flights_shows_the_uncalibrated_column(tmp_path):
     unc.mkdir()
     (unc / 'speed_table.csv').write_text(
         'desired_mps,mean_mps,abs_error_pct,altitude_change_m\n8,10.8,35.0,-1\n')
+    (tmp_path / 'fly' / 'speed_table.csv').write_text(
+        'desired_mps,mean_mps,abs_error_pct,altitude_change_m,note\n8,9.1,13.75,-2,\n'
+        '11,11.05,0.45,0.1,no steady calibration flight between 10.00 and 12.00 m/s\n')
     text = write_report(tmp_path).read_text()
     assert '10.70 – 17.10 m/s' in text and 'calibration.png missing' in text
+    assert ('Notes of the flights (`fly/speed_table.csv`): 11 m/s: no steady calibration '
+            'flight between 10.00 and 12.00 m/s.') in text
     assert '| 8 | 9.10 | 13.8 | -2.00 | 35.0 | 10.15 | 27.0 |' in text
     assert '| 11 | 11.05 | 0.5 | 0.10 | – | 11.23 | 2.0 |' in text
     assert 'nan' not in text.lower()
