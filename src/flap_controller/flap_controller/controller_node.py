@@ -256,8 +256,10 @@ class ControllerNode(Node):
         if self.phugoid.on_sample(t, state, self.switcher, ramping,
                                   self.policy.covered_until_s):
             self._dirty = True
-        mean = self.phugoid.beat_mean_mps
-        target = self.phugoid.next_stage(t, self.plan, self.stages) if self.staged else None
+        if not self.staged:
+            return
+        mean = self.phugoid.beat_mean_mps  # next_stage starts the next stage's mean afresh
+        target = self.phugoid.next_stage(t, self.plan, self.stages)
         if target is not None:
             self.get_logger().info(f'stage done at t={t:.3f} s (wingbeat mean {mean:.3f} m/s): '
                                    f'next {target:g} m/s toward {self.plan.desired_mps:g}')

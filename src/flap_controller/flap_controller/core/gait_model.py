@@ -134,12 +134,8 @@ class GaitModel:
             return v
         argument, speed, valid = self.calibration
         best: float | None = None
-        for i in range(len(argument) - 1):
-            if not (valid[i] and valid[i + 1]):
-                continue
+        for i in self._brackets(v):
             s0, s1 = speed[i], speed[i + 1]
-            if not min(s0, s1) <= v <= max(s0, s1):
-                continue
             a = argument[i] if s1 == s0 else (
                 argument[i] + (v - s0) / (s1 - s0) * (argument[i + 1] - argument[i]))
             if best is None or abs(a - v) < abs(best - v):
@@ -155,19 +151,24 @@ class GaitModel:
         the model was measured to fly it steadily, and ``argument`` flies the nearest. None
         when uncalibrated or bracketed."""
         v, _ = self.clamp_speed(speed_mps)
-        if self.calibration is None:
+        if self.calibration is None or self._brackets(v):
             return None
         _, speed, valid = self.calibration
-        for i in range(len(speed) - 1):
-            if valid[i] and valid[i + 1] and min(speed[i], speed[i + 1]) <= v <= max(
-                    speed[i], speed[i + 1]):
-                return None
         flown = [s for s, ok in zip(speed, valid, strict=True) if ok]
         below = [s for s in flown if s < v]
         above = [s for s in flown if s > v]
         if not below or not above:
             return None
         return max(below), min(above)
+
+    def _brackets(self, v: float) -> list[int]:
+        """Indices ``i`` of the calibration whose measurements ``i`` and ``i + 1`` are both
+        valid and bracket the speed ``v`` (none when uncalibrated)."""
+        if self.calibration is None:
+            return []
+        _, speed, valid = self.calibration
+        return [i for i in range(len(speed) - 1) if valid[i] and valid[i + 1]
+                and min(speed[i], speed[i + 1]) <= v <= max(speed[i], speed[i + 1])]
 
     def clamp_speed(self, speed_mps: float) -> tuple[float, bool]:
         """Clamp ``speed_mps`` into the domain; return ``(clamped, was_clamped)``.
