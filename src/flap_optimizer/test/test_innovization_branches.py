@@ -107,3 +107,23 @@ def test_the_flight_check_chooses_the_pieces_only_when_they_fly_better():
     assert model is single and info['chosen'] == 'single'
     assert choose_model(single, pieces, speeds, None)[1]['reason'].endswith('no flight check '
                                                                             'was run')
+
+
+def test_a_gap_in_the_front_splits_it_even_where_the_genes_run_on():
+    # one family whose genes change smoothly with speed, but no point between 14 and 17 m/s:
+    # the search kept no gait there, so a fit across it would interpolate an unflown gait
+    rng = np.random.default_rng(4)
+    v = np.concatenate([np.sort(rng.uniform(10.0, 14.0, 30)), np.sort(rng.uniform(17.0, 20.0,
+                                                                                    20))])
+    front = merge_fronts([RunFront('max_speed', 0, fast_genes(v), v, 14.0 + 0.5 * (v - 10.0) ** 2,
+                                   1000, 'synthetic', 2)])
+    assert len(front.gaps) == 1
+    parts = split_branches(front)
+    assert [p.size for p in parts] == [30, 20]
+    assert front.speed_mps[parts[0]].max() < 14.0 and front.speed_mps[parts[1]].min() > 17.0
+    # a gap that would leave a branch of fewer than MIN_BRANCH_POINTS points cuts nothing
+    v = np.concatenate([np.sort(rng.uniform(10.0, 14.0, 40)),
+                        np.sort(rng.uniform(17.0, 18.0, MIN_BRANCH_POINTS - 1))])
+    front = merge_fronts([RunFront('max_speed', 0, fast_genes(v), v, 14.0 + 0.5 * (v - 10.0) ** 2,
+                                   1000, 'synthetic', 2)])
+    assert len(front.gaps) == 1 and len(split_branches(front)) == 1

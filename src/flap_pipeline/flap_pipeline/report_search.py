@@ -59,8 +59,9 @@ def u_section(lines: list[str], root: Path) -> None:
               f"{fmt(summary.get('min_power_w'))} W) and {right} faster.", '']
     branches = summary.get('branches') or []
     if branches:
-        lines += ['Branches of the front found by the analysis (split where neighbouring '
-                  'points jump in gene space; `flap_optimizer/innovization/branches.py`):', '',
+        lines += ['Branches of the front found by the analysis (split at its speed gaps, '
+                  'then where neighbouring points jump in gene space; '
+                  '`flap_optimizer/innovization/branches.py`):', '',
                   '| branch | points | speed m/s | power W | median dihedral amplitude deg | '
                   'median period s |', '|---|---|---|---|---|---|']
         for b in branches:

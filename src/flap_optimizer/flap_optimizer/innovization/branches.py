@@ -8,6 +8,11 @@ points jump in gene space: the distance over the six genes that are not phases (
 by its design range; a phase means little where its amplitude is small) between neighbours,
 cut where it exceeds both ``JUMP_FACTOR`` times the median neighbour distance and
 ``JUMP_FLOOR``, largest jumps first, as long as every branch keeps ``MIN_BRANCH_POINTS``.
+Before any jump it is cut at its speed gaps (``MergedFront.gaps``): where the search kept no
+gait over a stretch of speed, a fit across it flies a gait nobody found. On a demo front the
+cruise family's genes ran on across 20.5-22.7 m/s, under the jump threshold, while the outer
+twist amplitude halved there (8.7 to 4.4 deg); the fit across the gap climbed 5-13 m in the
+calibration flights from 18.5 to 25.5 m/s, and the fits either side flew 20 and 25 m/s level.
 
 Whether the branches' own fits (a piecewise model) are used is decided by flying: the gaits
 each candidate model gives at ``CHECK_POINTS`` speeds spread over every branch are evaluated
@@ -58,11 +63,16 @@ def split_branches(front: MergedFront) -> list[np.ndarray]:
         return [np.arange(n)]
     jumps = neighbour_jumps(front.genes)
     threshold = max(JUMP_FACTOR * float(np.median(jumps)), JUMP_FLOOR)
+    # the front's speed gaps first (no gait the search kept lies across one), then the gene
+    # jumps, largest first
+    gap_cuts = [int(i) for lo, _ in front.gaps
+                for i in np.flatnonzero(front.speed_mps[:-1] == lo)[:1]]
+    jump_cuts = [int(i) for i in np.argsort(-jumps, kind='stable') if jumps[i] > threshold]
     cuts: list[int] = []  # a cut after index i
-    for i in np.argsort(-jumps, kind='stable'):
-        if jumps[i] <= threshold or len(cuts) + 1 >= MAX_BRANCHES:
+    for i in [*gap_cuts, *(c for c in jump_cuts if c not in gap_cuts)]:
+        if len(cuts) + 1 >= MAX_BRANCHES:
             break
-        trial = sorted([*cuts, int(i)])
+        trial = sorted([*cuts, i])
         edges = [0, *(c + 1 for c in trial), n]
         if min(b - a for a, b in zip(edges[:-1], edges[1:], strict=True)) >= MIN_BRANCH_POINTS:
             cuts = trial
