@@ -56,7 +56,7 @@ NEWTON_MAX_STEP = 2.0
 class Tolerances:
     """Bryson's-rule sizes: a deviation of this size costs 1 (SI, rad)."""
 
-    altitude_m: float = 2.0
+    altitude_m: float = 3.0  # 2 m until 2026-12-18 (docs/sim_node.md, "An altitude size of 3 m")
     speed_mps: float = 0.3
     speed_integral_m: float = 1.0
     pitch_rad: float = 0.1
