@@ -33,23 +33,6 @@ if [ "$(cat "$VENV/.flap-requirements" 2>/dev/null)" != "$s" ]; then
   echo "$s" > "$VENV/.flap-requirements"
 fi
 
-msgs=src/flap_msgs
-s=$(stamp $msgs/CMakeLists.txt $msgs/package.xml $(find $msgs/msg $msgs/srv $msgs/action -type f | sort))
-if [ "$(cat "$VENV/.flap-msgs" 2>/dev/null)" != "$s" ]; then
-  say 'building flap_msgs into the venv (cmake, about 30-60 s)'
-  rm -rf build/flap_msgs
-  log=build/flap_msgs.log
-  mkdir -p build
-  if ! { cmake -S $msgs -B build/flap_msgs -DCMAKE_PREFIX_PATH="$VENV" \
-           -DPython3_EXECUTABLE="$VENV/bin/python" -DCMAKE_INSTALL_PREFIX="$VENV" \
-           -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release \
-         && cmake --build build/flap_msgs -j"$(nproc)" \
-         && cmake --install build/flap_msgs; } >"$log" 2>&1; then
-    tail -n 30 "$log"; say "flap_msgs build failed (full log: $log)"; exit 1
-  fi
-  echo "$s" > "$VENV/.flap-msgs"
-fi
-
 s=$(stamp src/*/setup.py src/*/setup.cfg)
 if [ "$(cat "$VENV/.flap-packages" 2>/dev/null)" != "$s" ]; then
   say 'installing flap_sim, flap_optimizer, flap_controller, flap_pipeline (editable)'
@@ -62,12 +45,41 @@ fi
 # do it once here, after a core change, rather than in several node processes at once.
 # numba checks only the source file of the function it cached, not the files it inlined from
 # (kernel_physics.py, kernel_layout.py, vecmath.py), so after any core change the whole cache
-# is dropped and rebuilt.
-s=$(stamp src/flap_sim/flap_sim/core/*.py)
-if [ "$(cat "$VENV/.flap-kernels" 2>/dev/null)" != "$s" ]; then
-  say 'compiling the simulator kernels (numba; about two minutes, then cached)'
+# is dropped and rebuilt. The compile (one core, about two minutes) runs while cmake builds
+# flap_msgs: neither needs the other.
+kernels=$(stamp src/flap_sim/flap_sim/core/*.py)
+warm_pid=
+if [ "$(cat "$VENV/.flap-kernels" 2>/dev/null)" != "$kernels" ]; then
+  say 'compiling the simulator kernels (numba; about two minutes, then cached; log build/warmup.log)'
   find src/flap_sim/flap_sim/core -name '*.nbi' -delete -o -name '*.nbc' -delete
-  "$VENV/bin/python" -m flap_sim.core.warmup
-  echo "$s" > "$VENV/.flap-kernels"
+  "$VENV/bin/python" -m flap_sim.core.warmup >build/warmup.log 2>&1 &
+  warm_pid=$!
+  trap '[ -n "$warm_pid" ] && kill "$warm_pid" 2>/dev/null' EXIT
+fi
+
+msgs=src/flap_msgs
+jobs=$(nproc)
+[ -n "$warm_pid" ] && [ "$jobs" -gt 1 ] && jobs=$((jobs - 1))  # a core is compiling the kernels
+s=$(stamp $msgs/CMakeLists.txt $msgs/package.xml $(find $msgs/msg $msgs/srv $msgs/action -type f | sort))
+if [ "$(cat "$VENV/.flap-msgs" 2>/dev/null)" != "$s" ]; then
+  say 'building flap_msgs into the venv (cmake, about 30-60 s)'
+  rm -rf build/flap_msgs
+  log=build/flap_msgs.log
+  mkdir -p build
+  if ! { cmake -S $msgs -B build/flap_msgs -DCMAKE_PREFIX_PATH="$VENV" \
+           -DPython3_EXECUTABLE="$VENV/bin/python" -DCMAKE_INSTALL_PREFIX="$VENV" \
+           -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release \
+         && cmake --build build/flap_msgs -j"$jobs" \
+         && cmake --install build/flap_msgs; } >"$log" 2>&1; then
+    tail -n 30 "$log"; say "flap_msgs build failed (full log: $log)"; exit 1
+  fi
+  echo "$s" > "$VENV/.flap-msgs"
+fi
+
+if [ -n "$warm_pid" ]; then
+  wait "$warm_pid" || { tail -n 30 build/warmup.log; say 'kernel compile failed (full log: build/warmup.log)'; exit 1; }
+  warm_pid=
+  cat build/warmup.log
+  echo "$kernels" > "$VENV/.flap-kernels"
 fi
 say "ready ($VENV)"
