@@ -7,6 +7,7 @@ from flap_optimizer.innovization.branches import (
     MIN_BRANCH_POINTS,
     check_speeds,
     choose_model,
+    describe,
     split_branches,
     sub_front,
 )
@@ -68,6 +69,8 @@ def test_two_families_are_split_where_the_genes_jump():
     assert len(parts) == 2
     assert front.speed_mps[parts[0]].max() < 9.9 < front.speed_mps[parts[1]].min()
     assert sum(p.size for p in parts) == front.n_points
+    cuts = [b['cut_below'] for b in describe(front, parts)]
+    assert cuts[0] is None and cuts[1].startswith('gene jump ')
 
 
 def test_one_family_with_noise_stays_one_branch():
@@ -121,6 +124,8 @@ def test_a_gap_in_the_front_splits_it_even_where_the_genes_run_on():
     parts = split_branches(front)
     assert [p.size for p in parts] == [30, 20]
     assert front.speed_mps[parts[0]].max() < 14.0 and front.speed_mps[parts[1]].min() > 17.0
+    lo, hi = front.gaps[0]
+    assert describe(front, parts)[1]['cut_below'] == f'speed gap {lo:.2f}-{hi:.2f} m/s'
     # a gap that would leave a branch of fewer than MIN_BRANCH_POINTS points cuts nothing
     v = np.concatenate([np.sort(rng.uniform(10.0, 14.0, 40)),
                         np.sort(rng.uniform(17.0, 18.0, MIN_BRANCH_POINTS - 1))])

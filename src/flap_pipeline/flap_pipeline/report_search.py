@@ -63,13 +63,15 @@ def u_section(lines: list[str], root: Path) -> None:
                   'then where neighbouring points jump in gene space; '
                   '`flap_optimizer/innovization/branches.py`):', '',
                   '| branch | points | speed m/s | power W | median dihedral amplitude deg | '
-                  'median period s |', '|---|---|---|---|---|---|']
+                  'median period s | cut from the branch below |',
+                  '|---|---|---|---|---|---|---|']
         for b in branches:
             lines.append(f"| {b.get('branch')} | {b.get('points')} | "
                          f"{fmt(b['speed_mps'][0])} – {fmt(b['speed_mps'][1])} | "
                          f"{fmt(b['power_w'][0], 1)} – {fmt(b['power_w'][1], 1)} | "
                          f"{fmt(b.get('median_dihedral_amplitude_deg'), 0)} | "
-                         f"{fmt(b.get('median_period_s'))} |")
+                         f"{fmt(b.get('median_period_s'))} | "
+                         f"{b.get('cut_below', 'not recorded') or '–'} |")
         lines.append('')
     runs = summary.get('model_runs') or {}
     if runs:

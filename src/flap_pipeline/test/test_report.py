@@ -74,7 +74,10 @@ def test_report_shows_the_search_stages(tmp_path):
     summary = json.loads((tmp_path / 'analysis' / 'summary.json').read_text())
     summary.update(evaluations={'nsga2_total': 700}, branches=[
         {'branch': 0, 'points': 2, 'speed_mps': [9.0, 9.5], 'power_w': [150.0, 200.0],
-         'median_dihedral_amplitude_deg': 37.0, 'median_period_s': 0.22}],
+         'median_dihedral_amplitude_deg': 37.0, 'median_period_s': 0.22, 'cut_below': None},
+        {'branch': 1, 'points': 2, 'speed_mps': [10.8, 12.0], 'power_w': [15.5, 20.0],
+         'median_dihedral_amplitude_deg': 14.0, 'median_period_s': 0.25,
+         'cut_below': 'speed gap 9.50-10.80 m/s'}],
         model_choice={'chosen': 'piecewise', 'reason': 'the branch fits fly 90 %'},
         model_runs={'chosen': ['max_speed/run0', 'min_speed/run1'],
                     'reason': 'the model of max_speed/run0, min_speed/run1: it flies more'},
@@ -101,6 +104,7 @@ def test_report_shows_the_search_stages(tmp_path):
     assert '| slow | 1 | 0 | – | no level gait at 6.5 m/s | 960 |' in text
     assert '4 points from 9.00 to 12.00 m/s; 2 slower than the minimum-power speed' in text
     assert 'Model: **piecewise** — the branch fits fly 90 %.' in text
+    assert '| 0.22 | – |' in text and '| 0.25 | speed gap 9.50-10.80 m/s |' in text
     assert ('Runs the model is fitted on: **max_speed/run0, min_speed/run1** — the model of '
             'max_speed/run0, min_speed/run1: it flies more.') in text
     assert 'Polynomial degrees: **at most 5** — degree cap 5: it flies more of them.' in text

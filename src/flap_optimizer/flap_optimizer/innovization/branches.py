@@ -127,8 +127,19 @@ def choose_model(single: GaitModel, pieces: Sequence[GaitModel], speeds: np.ndar
     return (piecewise if better else single), info
 
 
+def cut_below(front: MergedFront, first: int) -> str:
+    """Why the speed-sorted ``front`` is cut before point ``first``: its speed gap, or the gene
+    jump (the scaled distance of ``neighbour_jumps``)."""
+    lo, hi = float(front.speed_mps[first - 1]), float(front.speed_mps[first])
+    if (lo, hi) in front.gaps:
+        return f'speed gap {lo:.2f}-{hi:.2f} m/s'
+    jump = float(neighbour_jumps(front.genes[first - 1:first + 1])[0])
+    return f'gene jump {jump:.2f} at {lo:.2f}-{hi:.2f} m/s'
+
+
 def describe(front: MergedFront, branches: Sequence[np.ndarray]) -> list[dict[str, Any]]:
-    """One entry per branch: speed and power range, points, dihedral amplitude and period."""
+    """One entry per branch: speed and power range, points, dihedral amplitude and period, and
+    why it is cut from the branch below (none for the first)."""
     out = []
     for k, b in enumerate(branches):
         out.append({'branch': k, 'points': int(b.size),
@@ -137,5 +148,6 @@ def describe(front: MergedFront, branches: Sequence[np.ndarray]) -> list[dict[st
                     'power_w': [float(front.power_w[b].min()), float(front.power_w[b].max())],
                     'median_dihedral_amplitude_deg': float(np.degrees(np.median(
                         front.genes[b, 0]))),
-                    'median_period_s': float(np.median(front.genes[b, 1]))})
+                    'median_period_s': float(np.median(front.genes[b, 1])),
+                    'cut_below': cut_below(front, int(b[0])) if k else None})
     return out

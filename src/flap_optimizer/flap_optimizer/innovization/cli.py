@@ -68,7 +68,8 @@ def _run_analyze(args: argparse.Namespace) -> int:
         print(f"branch {b['branch']}: {b['points']} points, {b['speed_mps'][0]:.2f}-"
               f"{b['speed_mps'][1]:.2f} m/s, {b['power_w'][0]:.1f}-{b['power_w'][1]:.1f} W, "
               f"dihedral amplitude {b['median_dihedral_amplitude_deg']:.0f} deg, period "
-              f"{b['median_period_s']:.2f} s")
+              f"{b['median_period_s']:.2f} s" + (f"; cut: {b['cut_below']}" if b.get('cut_below')
+                                                  else ''))
     if 'model_runs' in s:
         print(f"model runs: {s['model_runs']['reason']}")
     print(f"model: {s['model_choice']['chosen']} ({s['model_choice']['reason']})")
