@@ -56,6 +56,13 @@ def neighbour_jumps(genes: np.ndarray) -> np.ndarray:
     return np.sqrt(np.sum(np.diff(g, axis=0) ** 2, axis=1) / len(JUMP_GENES))
 
 
+def gap_cut_indices(front: MergedFront) -> list[int]:
+    """Indices ``i`` of the speed-sorted ``front`` where its points ``i`` and ``i + 1`` bound
+    one of its speed gaps (``MergedFront.gaps``, found on the same sorted speeds)."""
+    v = front.speed_mps
+    return [i for i in range(v.size - 1) if (float(v[i]), float(v[i + 1])) in front.gaps]
+
+
 def split_branches(front: MergedFront) -> list[np.ndarray]:
     """Index arrays (into the speed-sorted front) of its branches, slowest first."""
     n = front.n_points
@@ -65,8 +72,7 @@ def split_branches(front: MergedFront) -> list[np.ndarray]:
     threshold = max(JUMP_FACTOR * float(np.median(jumps)), JUMP_FLOOR)
     # the front's speed gaps first (no gait the search kept lies across one), then the gene
     # jumps, largest first
-    gap_cuts = [int(i) for lo, _ in front.gaps
-                for i in np.flatnonzero(front.speed_mps[:-1] == lo)[:1]]
+    gap_cuts = gap_cut_indices(front)
     jump_cuts = [int(i) for i in np.argsort(-jumps, kind='stable') if jumps[i] > threshold]
     cuts: list[int] = []  # a cut after index i
     for i in [*gap_cuts, *(c for c in jump_cuts if c not in gap_cuts)]:
@@ -131,7 +137,7 @@ def cut_below(front: MergedFront, first: int) -> str:
     """Why the speed-sorted ``front`` is cut before point ``first``: its speed gap, or the gene
     jump (the scaled distance of ``neighbour_jumps``)."""
     lo, hi = float(front.speed_mps[first - 1]), float(front.speed_mps[first])
-    if (lo, hi) in front.gaps:
+    if first - 1 in gap_cut_indices(front):
         return f'speed gap {lo:.2f}-{hi:.2f} m/s'
     jump = float(neighbour_jumps(front.genes[first - 1:first + 1])[0])
     return f'gene jump {jump:.2f} at {lo:.2f}-{hi:.2f} m/s'
