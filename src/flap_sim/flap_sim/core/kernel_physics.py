@@ -26,6 +26,7 @@ import math
 
 import numba
 
+from flap_sim.core import cpu_target  # noqa: F401  (the target features, before any compile)
 from flap_sim.core.kernel_layout import (
     P_AC0,
     P_AC1,

@@ -125,10 +125,7 @@ from flap_sim.core.kernel_physics import (
     world_to_body,
 )
 from flap_sim.core.scalar_kernel import _guard
-from flap_sim.core.vecmath import (
-    PREFER_512_BIT,  # noqa: F401  (re-exported)
-    fetch_add,
-)
+from flap_sim.core.vecmath import fetch_add
 
 #: Individuals per worker advanced together (a multiple of the widest SIMD vector).
 LANES = 16

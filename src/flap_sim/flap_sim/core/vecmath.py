@@ -21,9 +21,7 @@ nodes, 8e-8 relative) and a degree-7 Taylor polynomial for exp (clamped to +-80)
 from __future__ import annotations
 
 import math
-import os
 
-import llvmlite.binding
 import numba
 import numpy as np
 from llvmlite import ir
@@ -31,24 +29,7 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-
-def _prefer_512_bit_vectors() -> bool:
-    """On AVX-512 hosts let LLVM use 512-bit vectors (its default tuning prefers 256 bits).
-
-    Measured +35 % for the lane kernel. It sets numba's process-wide target features, so it acts
-    only if nothing was compiled yet in this process and NUMBA_CPU_FEATURES is not set; it
-    changes no result (the kernel has no reductions across lanes, no fast-math).
-    """
-    if getattr(numba.config, 'CPU_FEATURES', None) or 'NUMBA_CPU_FEATURES' in os.environ:
-        return False
-    features = llvmlite.binding.get_host_cpu_features().flatten()
-    if '+avx512f' not in features.split(','):
-        return False
-    setattr(numba.config, 'CPU_FEATURES', features + ',-prefer-256-bit')  # noqa: B010
-    return True
-
-
-PREFER_512_BIT = _prefer_512_bit_vectors()
+from flap_sim.core import cpu_target  # noqa: F401  (the target features, before any compile)
 
 _PIO2_1 = 1.570796325802803  # pi/2 = _PIO2_1 + _PIO2_2 + _PIO2_3 (30-bit leading parts)
 _PIO2_2 = 9.920935791635221e-10

@@ -2,7 +2,9 @@
 
 The lane kernel takes minutes to compile on a cold cache; ``scripts/setup.sh`` runs this after
 a source change so that the first evaluation, the sim node and parallel test processes all
-start from the cache instead of compiling at the same time.
+start from the cache instead of compiling at the same time. Every entry point a process uses
+must be here (the sim node flies ``step_staged``), and every process must compile for the same
+CPU features (``cpu_target``), or the first use compiles anyway.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ def warm_up() -> float:
     sim.reset()
     sim.step_kinematics(genes[1])
     sim.step(np.zeros(3), np.zeros(3), np.zeros(3))
+    sim.step_staged(np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3)))  # the sim node's
     return time.perf_counter() - start
 
 
