@@ -48,7 +48,13 @@ from flap_controller.node_params import declare_config
 from flap_msgs.msg import FlightState, WingKinematics
 from flap_sim.ros_util import run_node
 
-LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+#: ``active_kinematics`` and ``model_speed``: a late-joining subscriber gets the last
+#: ``LATCHED_DEPTH`` reports, not only the last one. A recorder that matches the controller's
+#: writers late (discovery under load can take longer than a lockstep flight's first seconds,
+#: 35x real time) otherwise loses the gait reports and answers published before: seen once in a
+#: CI run, a bag holding the final 11 m/s answer of a 15 -> 11 m/s flight and not the 15.
+LATCHED_DEPTH = 100
+LATCHED = QoSProfile(depth=LATCHED_DEPTH, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
 
 

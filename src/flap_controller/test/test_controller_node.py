@@ -402,3 +402,29 @@ def test_ramp_reaches_a_far_speed_in_steps(controller):
         assert_executed_continuous(sim)
     finally:
         sim.close()
+
+
+def test_a_late_subscriber_gets_every_answer_and_gait_report_not_only_the_last(controller):
+    # a recorder that matches the controller late (discovery under load) still records them
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+
+    from flap_msgs.msg import WingKinematics
+
+    proc, _ = controller()
+    sim = FakeSim('lockstep')
+    try:
+        assert sim.wait_for(lambda: sim.speed_pub.get_subscription_count() >= 1, 20.0)
+        assert sim.wait_for(lambda: sim.model_speed, 20.0)
+        for v in (12.0, 13.0, 14.0):
+            sim.speed_pub.publish(sim.Float64(data=v))
+            assert sim.wait_for(lambda v=v: sim.model_speed[-1] == v, 10.0), sim.model_speed
+        late, reports = [], []
+        qos = QoSProfile(depth=1000, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        sim.node.create_subscription(sim.Float64, 'model_speed', lambda m: late.append(m.data),
+                                     qos)
+        sim.node.create_subscription(WingKinematics, 'active_kinematics', reports.append, qos)
+        assert sim.wait_for(lambda: len(late) >= 4 and reports, 10.0), (late, reports)
+        assert late == [11.0, 12.0, 13.0, 14.0]
+        assert proc.running()
+    finally:
+        sim.close()
