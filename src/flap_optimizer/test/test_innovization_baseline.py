@@ -10,6 +10,7 @@ import pytest
 from flap_optimizer.innovization.baseline import (
     BaselineSettings,
     default_evaluator,
+    optimize_target,
     run_baselines,
     write_baseline_csv,
 )
@@ -59,6 +60,39 @@ def test_baseline_finds_feasible_gaits_within_budget_and_judges_them():
         assert r.verdict in ('dominated', 'not dominated')
         assert r.power_w >= 24.0 + 0.3 * (r.speed_mps - 10.7) ** 2 - 1e-9
     assert not impossible.found and impossible.verdict == 'none feasible'
+
+
+class BatchLog(SyntheticEvaluator):
+    """The synthetic evaluator, remembering the size of every call."""
+
+    def __init__(self):
+        super().__init__()
+        self.batches = []
+
+    def __call__(self, genes):
+        self.batches.append(len(np.atleast_2d(genes)))
+        return super().__call__(genes)
+
+
+def test_the_targets_are_evaluated_together_with_the_results_of_separate_runs():
+    targets, settings = [8.0, 13.0, 20.0], BaselineSettings(evaluations=256, seed=3)
+    together = BatchLog()
+    joint = run_baselines(targets, together, settings, *_front(), seeded=True)
+    # one call per generation holds every target's gaits (16 each: population sqrt(256))
+    assert together.batches[0] == 3 * 16 and max(together.batches) == 3 * 16
+    assert len(together.batches) == 256 // 16
+    from flap_optimizer.core.seeding import seeded_population
+    for k, (target, result) in enumerate(zip(targets, joint, strict=True)):
+        one = BaselineSettings(evaluations=256, seed=3 + k)
+        alone = BatchLog()
+        separate = optimize_target(target, alone, one,
+                                   initial=seeded_population(one.population_size, one.seed))
+        assert max(alone.batches) == 16
+        assert (result.found, result.evaluations, result.feasible_evaluations) == (
+            separate.found, separate.evaluations, separate.feasible_evaluations)
+        assert result.speed_mps == separate.speed_mps and result.power_w == separate.power_w
+        np.testing.assert_array_equal(result.genes, separate.genes)
+        np.testing.assert_array_equal(result.population, separate.population)
 
 
 def test_baseline_csv_never_holds_nan(tmp_path):

@@ -8,6 +8,12 @@ eta 10 and polynomial mutation eta 15 as in the paper's appendix) minimizing pow
 through an ``Evaluator`` (by default ``flap_sim.core.batch.evaluate_batch``), so tests can plug
 in a synthetic one. The best feasible evaluation seen is the answer; its verdict is whether the
 merged front dominates it.
+
+``run_baselines`` advances the targets' GAs together, one generation at a time, and evaluates
+each generation of every target in one call: a population of about 80 gaits leaves most of the
+batch engine's lanes and of its two workers idle at its tail, the targets' together fill them.
+Each GA has its own random state and an evaluation does not depend on the batch it is in, so
+the results are those of running the targets one after the other.
 """
 
 from __future__ import annotations
@@ -100,13 +106,29 @@ class _Tracker:
         self.count = 0
         self.feasible = 0
         self.best: tuple[float, float, np.ndarray] | None = None
+        self._ready: dict[bytes, EvaluationResult] = {}
+
+    def evaluate(self, genes: np.ndarray) -> list[EvaluationResult]:
+        """The evaluator's results for ``genes`` (those of ``prefetched`` where given)."""
+        rows = [row.tobytes() for row in genes]
+        todo = [i for i, key in enumerate(rows) if key not in self._ready]
+        fresh = list(self.evaluator(genes[todo])) if todo else []
+        if len(fresh) != len(todo):
+            raise RuntimeError(f'evaluator returned {len(fresh)} results for '
+                               f'{len(todo)} genomes')
+        for i, result in zip(todo, fresh, strict=True):
+            self._ready[rows[i]] = result
+        results = [self._ready[key] for key in rows]
+        self._ready = {}
+        return results
+
+    def prefetched(self, genes: np.ndarray, results: Sequence[EvaluationResult]) -> None:
+        """Results computed elsewhere (the targets' batch) for the next call's genes."""
+        self._ready = {row.tobytes(): r for row, r in zip(genes, results, strict=True)}
 
     def __call__(self, genes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         genes = np.atleast_2d(np.asarray(genes, dtype=np.float64))
-        results = list(self.evaluator(genes))
-        if len(results) != genes.shape[0]:
-            raise RuntimeError(f'evaluator returned {len(results)} results for '
-                               f'{genes.shape[0]} genomes')
+        results = self.evaluate(genes)
         self.count += len(results)
         f = np.empty(len(results))
         g = np.empty((len(results), 2))
@@ -131,13 +153,52 @@ def optimize_target(target_mps: float, evaluator: Evaluator, settings: BaselineS
 
     ``initial`` (pop, 8), clipped into the design box, replaces the random initial population.
     """
+    return optimize_targets([target_mps], evaluator, [settings], [initial])[0]
+
+
+def optimize_targets(targets_mps: Sequence[float], evaluator: Evaluator,
+                     settings: Sequence[BaselineSettings],
+                     initials: Sequence[np.ndarray | None]) -> list[BaselineResult]:
+    """``optimize_target`` for each target (with its settings and initial population), the
+    GAs advanced together and each generation's gaits of all of them evaluated in one call."""
+    runs = [_setup(float(t), evaluator, one, x0)
+            for t, one, x0 in zip(targets_mps, settings, initials, strict=True)]
+    while True:
+        live = [(algorithm, tracker) for algorithm, tracker in runs if algorithm.has_next()]
+        if not live:
+            break
+        asked = [(algorithm, tracker, algorithm.ask()) for algorithm, tracker in live]
+        batch = [(tracker, np.asarray(infills.get('X'), dtype=np.float64))
+                 for _, tracker, infills in asked if infills is not None]
+        if batch:
+            genes = np.vstack([x for _, x in batch])
+            results = list(evaluator(genes))
+            if len(results) != genes.shape[0]:
+                raise RuntimeError(f'evaluator returned {len(results)} results for '
+                                   f'{genes.shape[0]} genomes')
+            start = 0
+            for tracker, x in batch:
+                tracker.prefetched(x, results[start:start + len(x)])
+                start += len(x)
+        for algorithm, _, infills in asked:  # as pymoo's Algorithm.next does
+            if infills is None:
+                algorithm.tell()
+                continue
+            algorithm.evaluator.eval(algorithm.problem, infills, algorithm=algorithm)
+            algorithm.tell(infills=infills)
+    return [_result(float(t), algorithm, tracker)
+            for t, (algorithm, tracker) in zip(targets_mps, runs, strict=True)]
+
+
+def _setup(target_mps: float, evaluator: Evaluator, settings: BaselineSettings,
+           initial: np.ndarray | None) -> tuple[Any, _Tracker]:
+    """One target's GA, set up to run ``settings.evaluations // population`` generations."""
     from pymoo.algorithms.soo.nonconvex.ga import GA
     from pymoo.core.problem import Problem
     from pymoo.operators.crossover.sbx import SBX
     from pymoo.operators.mutation.pm import PM
-    from pymoo.optimize import minimize
 
-    tracker = _Tracker(evaluator, float(target_mps), settings.tolerance_mps)
+    tracker = _Tracker(evaluator, target_mps, settings.tolerance_mps)
 
     class _FixedSpeedProblem(Problem):
         def __init__(self) -> None:
@@ -158,19 +219,24 @@ def optimize_target(target_mps: float, evaluator: Evaluator, settings: BaselineS
         extra['sampling'] = x0
     algorithm = GA(pop_size=pop, n_offsprings=pop, crossover=SBX(prob=0.9, eta=10),
                    mutation=PM(eta=15), eliminate_duplicates=True, **extra)
-    res = minimize(_FixedSpeedProblem(), algorithm, ('n_gen', generations), seed=settings.seed,
-                   verbose=False)
-    final = None if res.pop is None else np.asarray(res.pop.get('X'), dtype=np.float64)
+    algorithm.setup(_FixedSpeedProblem(), termination=('n_gen', generations),
+                    seed=settings.seed, verbose=False)
+    return algorithm, tracker
+
+
+def _result(target_mps: float, algorithm: Any, tracker: _Tracker) -> BaselineResult:
+    """The best feasible evaluation one target's finished GA has seen."""
+    final = None if algorithm.pop is None else np.asarray(algorithm.pop.get('X'),
+                                                          dtype=np.float64)
     if tracker.best is None:
         LOG.warning('target %.3g m/s: no feasible gait in %d evaluations', target_mps,
                     tracker.count)
-        return BaselineResult(float(target_mps), False, math.nan, math.nan,
-                              np.full(8, np.nan), tracker.count, 0, verdict='none feasible',
-                              population=final)
+        return BaselineResult(target_mps, False, math.nan, math.nan, np.full(8, np.nan),
+                              tracker.count, 0, verdict='none feasible', population=final)
     speed, power, genes = tracker.best
     LOG.info('target %.3g m/s: %.2f W at %.3f m/s (%d evaluations, %d feasible)', target_mps,
              power, speed, tracker.count, tracker.feasible)
-    return BaselineResult(float(target_mps), True, speed, power, genes, tracker.count,
+    return BaselineResult(target_mps, True, speed, power, genes, tracker.count,
                           tracker.feasible, population=final)
 
 
@@ -186,20 +252,20 @@ def run_baselines(targets_mps: Sequence[float], evaluator: Evaluator,
     """
     from flap_optimizer.core.seeding import seeded_population
 
-    results = []
-    for k, target in enumerate(targets_mps):
-        one = BaselineSettings(evaluations=settings.evaluations,
-                               tolerance_mps=settings.tolerance_mps,
-                               population=settings.population, seed=settings.seed + k)
-        start = seeded_population(one.population_size, one.seed) if seeded else None
-        result = optimize_target(float(target), evaluator, one, initial=start)
+    settings_k = [BaselineSettings(evaluations=settings.evaluations,
+                                   tolerance_mps=settings.tolerance_mps,
+                                   population=settings.population, seed=settings.seed + k)
+                  for k in range(len(targets_mps))]
+    starts = [seeded_population(one.population_size, one.seed) if seeded else None
+              for one in settings_k]
+    results = optimize_targets([float(t) for t in targets_mps], evaluator, settings_k, starts)
+    for result in results:
         if result.found and front_speed_mps is not None and front_power_w is not None:
             dominated = dominated_by_front(result.speed_mps, result.power_w, front_speed_mps,
                                            front_power_w)
             result.verdict = 'dominated' if dominated else 'not dominated'
             result.extra['front_power_near_speed_w'] = _front_power_near(
                 result.speed_mps, front_speed_mps, front_power_w)
-        results.append(result)
     return results
 
 
