@@ -169,7 +169,7 @@ def optimize_targets(targets_mps: Sequence[float], evaluator: Evaluator,
             break
         asked = [(algorithm, tracker, algorithm.ask()) for algorithm, tracker in live]
         batch = [(tracker, np.asarray(infills.get('X'), dtype=np.float64))
-                 for _, tracker, infills in asked if infills is not None]
+                 for _, tracker, infills in asked if infills is not None and len(infills)]
         if batch:
             genes = np.vstack([x for _, x in batch])
             results = list(evaluator(genes))
