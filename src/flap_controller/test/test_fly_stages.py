@@ -15,13 +15,17 @@ from flap_controller.fly import FlightSpec, run_flights
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
+#: 15 s after the 11 m/s command: how long the loop takes to settle swings from run to run with
+#: where the switches land (issue 14); with 10 s a CI run on host D ended 4.9 % fast.
+DURATION_S = 22.0
+
 
 def test_a_far_speed_is_reached_through_stages_through_the_nodes(tmp_path, demo_model):
     model = tmp_path / 'model.yaml'
     save_gait_model(demo_model, model)
     domain = random.SystemRandom().randint(1, 100)
     specs = [FlightSpec(name=name, out_dir=tmp_path / name, model=model,
-                        schedule=[(0.0, 15.0), (7.0, 11.0)], duration_s=17.0,
+                        schedule=[(0.0, 15.0), (7.0, 11.0)], duration_s=DURATION_S,
                         closed_loop=True, domain_id=domain + i, initial_speed_mps=11.0,
                         wall_timeout_s=240.0,
                         controller_params=['closed_loop_mode:=phugoid', *extra])
@@ -36,7 +40,7 @@ def test_a_far_speed_is_reached_through_stages_through_the_nodes(tmp_path, demo_
         series = analysis.load_flight(bag)
         flown = [round(p, 4) for _, p in series.periods]  # (the loop's changes keep it)
         periods[spec.name] = [p for i, p in enumerate(flown) if i == 0 or p != flown[i - 1]]
-        assert series.t_s[-1] == pytest.approx(17.0, abs=0.01), spec.name
+        assert series.t_s[-1] == pytest.approx(DURATION_S, abs=0.01), spec.name
         assert analysis.speed_row(series, 11.0, 3.0).abs_error_pct < 3.0, spec.name
     # (the first, latched 11 m/s answer can be replaced before the recorder has joined)
     assert commanded['staged'][-4:] == [14.0, 15.0, 12.0, 11.0], commanded
