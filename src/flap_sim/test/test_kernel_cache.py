@@ -91,7 +91,7 @@ def test_the_features_do_not_depend_on_the_first_kernel_a_process_runs() -> None
         'import flap_sim.core.batch')))
     batch_first = _run(MAGIC.format(first='import flap_sim.core.batch'))
     assert sim_first == batch_first
-    assert sim_first.startswith("('x86_64") or sim_first.startswith("('")
+    assert sim_first.startswith("('")  # a tuple's repr
 
 
 def test_the_warm_up_loads_every_kernel_signature_the_entry_points_use() -> None:

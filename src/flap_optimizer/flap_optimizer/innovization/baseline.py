@@ -97,10 +97,10 @@ class BaselineResult:
 
 
 class _Tracker:
-    """Wraps the evaluator: counts evaluations and keeps the best feasible one."""
+    """One target's scoring of the batch's results: counts evaluations and keeps the best
+    feasible one."""
 
-    def __init__(self, evaluator: Evaluator, target_mps: float, tolerance_mps: float) -> None:
-        self.evaluator = evaluator
+    def __init__(self, target_mps: float, tolerance_mps: float) -> None:
         self.target_mps = target_mps
         self.tolerance_mps = tolerance_mps
         self.count = 0
@@ -108,27 +108,17 @@ class _Tracker:
         self.best: tuple[float, float, np.ndarray] | None = None
         self._ready: dict[bytes, EvaluationResult] = {}
 
-    def evaluate(self, genes: np.ndarray) -> list[EvaluationResult]:
-        """The evaluator's results for ``genes`` (those of ``prefetched`` where given)."""
-        rows = [row.tobytes() for row in genes]
-        todo = [i for i, key in enumerate(rows) if key not in self._ready]
-        fresh = list(self.evaluator(genes[todo])) if todo else []
-        if len(fresh) != len(todo):
-            raise RuntimeError(f'evaluator returned {len(fresh)} results for '
-                               f'{len(todo)} genomes')
-        for i, result in zip(todo, fresh, strict=True):
-            self._ready[rows[i]] = result
-        results = [self._ready[key] for key in rows]
-        self._ready = {}
-        return results
-
     def prefetched(self, genes: np.ndarray, results: Sequence[EvaluationResult]) -> None:
-        """Results computed elsewhere (the targets' batch) for the next call's genes."""
+        """The batch's results for this target's gaits, which the next call scores."""
         self._ready = {row.tobytes(): r for row, r in zip(genes, results, strict=True)}
 
     def __call__(self, genes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         genes = np.atleast_2d(np.asarray(genes, dtype=np.float64))
-        results = self.evaluate(genes)
+        try:
+            results = [self._ready[row.tobytes()] for row in genes]
+        except KeyError:
+            raise RuntimeError('a gait to score was not in the batch evaluated') from None
+        self._ready = {}
         self.count += len(results)
         f = np.empty(len(results))
         g = np.empty((len(results), 2))
@@ -161,7 +151,7 @@ def optimize_targets(targets_mps: Sequence[float], evaluator: Evaluator,
                      initials: Sequence[np.ndarray | None]) -> list[BaselineResult]:
     """``optimize_target`` for each target (with its settings and initial population), the
     GAs advanced together and each generation's gaits of all of them evaluated in one call."""
-    runs = [_setup(float(t), evaluator, one, x0)
+    runs = [_setup(float(t), one, x0)
             for t, one, x0 in zip(targets_mps, settings, initials, strict=True)]
     while True:
         live = [(algorithm, tracker) for algorithm, tracker in runs if algorithm.has_next()]
@@ -190,7 +180,7 @@ def optimize_targets(targets_mps: Sequence[float], evaluator: Evaluator,
             for t, (algorithm, tracker) in zip(targets_mps, runs, strict=True)]
 
 
-def _setup(target_mps: float, evaluator: Evaluator, settings: BaselineSettings,
+def _setup(target_mps: float, settings: BaselineSettings,
            initial: np.ndarray | None) -> tuple[Any, _Tracker]:
     """One target's GA, set up to run ``settings.evaluations // population`` generations."""
     from pymoo.algorithms.soo.nonconvex.ga import GA
@@ -198,7 +188,7 @@ def _setup(target_mps: float, evaluator: Evaluator, settings: BaselineSettings,
     from pymoo.operators.crossover.sbx import SBX
     from pymoo.operators.mutation.pm import PM
 
-    tracker = _Tracker(evaluator, target_mps, settings.tolerance_mps)
+    tracker = _Tracker(target_mps, settings.tolerance_mps)
 
     class _FixedSpeedProblem(Problem):
         def __init__(self) -> None:

@@ -9,7 +9,8 @@ features (the sim node flies the step kernel before it ever evaluates a batch) w
 cache that ``scripts/setup.sh`` filled and compile every kernel again (measured on an AVX-512
 host: 95 s of the demo's first generation), then run the lane kernel with 256-bit vectors.
 Hence this module is imported, for its effect, by ``kernel_physics`` -- which every kernel
-module imports -- and by nothing it depends on.
+module imports -- and by ``vecmath``, whose functions compile on their own too; it imports no
+part of the simulator itself.
 """
 
 from __future__ import annotations
