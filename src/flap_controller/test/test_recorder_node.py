@@ -177,10 +177,10 @@ BURST = textwrap.dedent("""
             time.sleep(max(0.0, start + (i + 1) / RATE - time.monotonic()))
     acked = pub.wait_for_all_acked(Duration(seconds=30))
     open(marker, 'w').write('acked' if acked else 'not acknowledged in 30 s')
-    try:
-        rclpy.spin(node)
-    except BaseException:
-        pass
+    # Gone by itself, as a stopped sim is: a SIGTERM from the test could land in rclpy.spin's
+    # start-up and be lost (once in CI the first one was, and the burst lingered past 10 s).
+    node.destroy_node()
+    rclpy.shutdown()
 """)
 
 
@@ -198,9 +198,10 @@ QUICK_ACKS = """<?xml version="1.0" encoding="UTF-8" ?>
 def test_a_recorder_behind_its_publisher_writes_everything_before_closing(tmp_path):
     """A burst of 3000 messages at 20,000/s (a lockstep sim's state comes at ~7000/s; both
     faster than the recorder writes), acknowledged by the recorder's reader; the publisher gone
-    (as the sim is stopped before the recorder) and the recorder stopped at once: all of it is
-    in the bag. With a 1000-deep history the oldest unread messages were dropped (1372
-    written); without the drain at shutdown, those received and not yet written (1589)."""
+    (it leaves once acknowledged, as the sim is stopped before the recorder) and the recorder
+    stopped at once: all of it is in the bag. With a 1000-deep history the oldest unread
+    messages were dropped (1372 written); without the drain at shutdown, those received and not
+    yet written (1589; 2652 on host D)."""
     n, env, bag, marker = 3_000, ros_environment(), tmp_path / 'bag', tmp_path / 'acked'
     rec = NodeProcess('recorder', ['--ros-args', '-p', f'output:={bag}', '-p',
                                    "topics:=['/flight_state']"], env=env,
@@ -211,16 +212,14 @@ def test_a_recorder_behind_its_publisher_writes_everything_before_closing(tmp_pa
                            env=pub_env, stdout=open(tmp_path / 'pub.log', 'wb'),
                            stderr=subprocess.STDOUT)
     try:
-        assert wait_until(lambda: marker.exists() or pub.poll() is not None, 60.0)
+        assert pub.wait(timeout=60) == 0, (tmp_path / 'pub.log').read_text()
         assert marker.read_text() == 'acked', (tmp_path / 'pub.log').read_text()
-        pub.terminate()
-        pub.wait(timeout=10)
         rec.process.send_signal(signal.SIGINT)  # at once: the recorder is still writing
         assert rec.process.wait(timeout=15) == 0, rec.log_text()
     finally:
         rec.stop()
-        pub.terminate()
-        pub.wait(timeout=10)
+        pub.kill()  # a no-op once it has left
+        pub.wait()
     seq = [m.joint_angles[2] for _, _, _, m in read_messages(bag)]
     assert seq == [float(i) for i in range(n)], (len(seq), seq[:1], seq[-1:])
     assert 'stopping: wrote ' in rec.log_text()
