@@ -291,7 +291,7 @@ class ControllerNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of the ``controller`` executable."""
-    return run_node(ControllerNode, args)
+    return run_node(ControllerNode, args, events=True)
 
 
 if __name__ == '__main__':

@@ -42,7 +42,7 @@ from flap_sim.orchestrator import (
     ros_environment,
     wait_until,
 )
-from flap_sim.ros_util import stop_on_signals, until_answered
+from flap_sim.ros_util import events_executor, stop_on_signals, until_answered
 
 if TYPE_CHECKING:
     from flap_controller.core.phugoid_flight import Disturbance
@@ -217,7 +217,9 @@ class Flight:
         rclpy.init(context=self.ctx, domain_id=self.spec.domain_id)
         node = rclpy.create_node(f'fly_{self.spec.name}'.replace('.', '_'), context=self.ctx)
         self.node = node
-        self.executor = SingleThreadedExecutor(context=self.ctx)
+        # thousands of /clock and /flight_state messages a flight: the EventsExecutor where
+        # there is one (flap_sim.ros_util says why and when not)
+        self.executor = events_executor(self.ctx) or SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(node)
         node.create_subscription(Clock, '/clock', self._on_clock, 10)
         node.create_subscription(FlightState, '/flight_state', self._on_state, 10)

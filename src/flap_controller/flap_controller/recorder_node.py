@@ -142,7 +142,7 @@ class RecorderNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of the ``recorder`` executable."""
-    return run_node(RecorderNode, args)
+    return run_node(RecorderNode, args, events=True)
 
 
 if __name__ == '__main__':

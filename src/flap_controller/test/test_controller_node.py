@@ -428,3 +428,11 @@ def test_a_late_subscriber_gets_every_answer_and_gait_report_not_only_the_last(c
         assert proc.running()
     finally:
         sim.close()
+
+
+def test_the_controller_spins_on_the_events_executor(controller):
+    """The controller handles every /clock and /flight_state message of a flight: it spins on
+    rclpy's EventsExecutor (flap_sim.ros_util; FLAP_EXECUTOR=single is the recorder test's)."""
+    proc, _ = controller()
+    assert wait_until(lambda: 'spinning on ' in proc.log_text(), 30.0), proc.log_text()
+    assert 'spinning on EventsExecutor\n' in proc.log_text()

@@ -223,3 +223,25 @@ def test_a_recorder_behind_its_publisher_writes_everything_before_closing(tmp_pa
     seq = [m.joint_angles[2] for _, _, _, m in read_messages(bag)]
     assert seq == [float(i) for i in range(n)], (len(seq), seq[:1], seq[-1:])
     assert 'stopping: wrote ' in rec.log_text()
+
+
+@pytest.mark.parametrize('setting,expected', [(None, 'EventsExecutor'),
+                                              ('single', 'SingleThreadedExecutor')])
+def test_the_recorder_spins_on_the_events_executor_unless_told_not_to(tmp_path, setting,
+                                                                       expected):
+    """The recorder takes every state message of a flight: it spins on rclpy's EventsExecutor
+    (flap_sim.ros_util), and ``FLAP_EXECUTOR=single`` puts it back on the
+    SingleThreadedExecutor; either way it stops on SIGINT and closes its bag."""
+    env = ros_environment()
+    if setting is not None:
+        env = {**env, 'FLAP_EXECUTOR': setting}
+    bag = tmp_path / 'bag'
+    rec = NodeProcess('recorder', ['--ros-args', '-p', f'output:={bag}', '-p',
+                                   "topics:=['/flight_state']"], env=env,
+                      log_path=tmp_path / 'recorder.log').start()
+    try:
+        assert wait_until(lambda: 'spinning on ' in rec.log_text(), 30.0), rec.log_text()
+        assert f'spinning on {expected}\n' in rec.log_text()
+    finally:
+        assert rec.stop() == 0, rec.log_text()
+    assert (bag / 'metadata.yaml').exists()

@@ -13,10 +13,22 @@ the client's response reader; Fast DDS then waits 100 ms and drops the response 
 logs "failed to send response (timeout): client will not receive response") and the call
 never completes. Once one answer has arrived the server has matched the reader for good, so
 only the first request of a client needs to be idempotent and repeatable.
+
+The controller and the recorder (subscriptions, publishers, timers: thousands of messages a
+flight) and ``flap fly``'s own node (service clients too) spin on rclpy's EventsExecutor
+(``run_node(..., events=True)``, ``events_executor``): its wait and dispatch are C++, where the
+SingleThreadedExecutor rebuilds a wait set in Python for every callback; the demo's flight
+stages took 15-30 % less time (docs/benchmarks.md, "The nodes' executors"). The sim node keeps
+the SingleThreadedExecutor: on the Jazzy wheels' EventsExecutor (no guard conditions; no
+coroutine callbacks, which rclpy 7.1.11 added) it answered none of ``flap fly``'s requests
+(tried once, not investigated further).
+``FLAP_EXECUTOR=single`` puts every node back on the SingleThreadedExecutor, and an rclpy
+without the EventsExecutor (before 7.1.4) falls back to it by itself.
 """
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -136,12 +148,27 @@ def probe_action(submit: Callable[..., Future], client: Any, goal: Any, wait: Wa
                           attempt_s=result_attempt_s)
 
 
-def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+def events_executor(context: Any = None) -> Executor | None:
+    """rclpy's EventsExecutor (on ``context``, None: the default one), or None where it is
+    missing or ``FLAP_EXECUTOR=single``."""
+    if os.environ.get('FLAP_EXECUTOR', '') == 'single':
+        return None
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        return None
+    return EventsExecutor(context=context)
+
+
+def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None,
+             events: bool = False) -> int:
     """Init rclpy, build the node, spin until SIGINT/SIGTERM, clean up; return an exit code.
 
     A node whose constructor raises ``ValueError`` (invalid parameters) exits with code 2 after
     logging the message, which names the parameter and its allowed range. The node spins on a
-    SingleThreadedExecutor (long work goes to a worker thread through ``in_worker``).
+    SingleThreadedExecutor (long work goes to a worker thread through ``in_worker``), or with
+    ``events`` on the EventsExecutor where there is one (``events_executor``; the module
+    docstring says which nodes may).
 
     Signals are handled here, not by rclpy: its handler shuts the context down under the
     executor and then raises KeyboardInterrupt wherever the main thread happens to be, e.g.
@@ -153,11 +180,11 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     first, to finish what is queued for it. A second signal during the cleanup is ignored.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    wake: list[Any] = []
+    wake: list[Callable[[], None]] = []
 
     def wake_up() -> None:
-        for guard in wake:
-            guard.trigger()
+        for trigger in wake:
+            trigger()
 
     node: Node | None = None
     executor: Executor | None = None
@@ -165,9 +192,14 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     with stop_on_signals(threading.Event(), wake_up) as stop:
         try:
             node = factory()  # a signal meanwhile is kept and honoured once it is built
-            executor = SingleThreadedExecutor()
+            executor = events_executor() if events else None
+            if executor is None:
+                executor = SingleThreadedExecutor()
+                wake.append(node.create_guard_condition(lambda: None).trigger)
+            else:
+                wake.append(executor.wake)  # type: ignore[attr-defined]
+            node.get_logger().info(f'spinning on {type(executor).__name__}')
             executor.add_node(node)
-            wake.append(node.create_guard_condition(lambda: None))
             while not stop.is_set() and rclpy.ok():
                 executor.spin_once(timeout_sec=0.5)
         except ExternalShutdownException:
