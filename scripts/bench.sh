@@ -19,3 +19,9 @@ $PY src/flap_sim/benchmarks/bench_sim_node.py --seconds 10 --memory-seconds 60
 echo '== optimizer backends: ros vs local, 1 vs 2 instances, peak RSS at population 500'
 $PY src/flap_optimizer/benchmarks/bench_backends.py --n 500   # the paper's population
 $PY src/flap_optimizer/benchmarks/bench_backends.py --n 96 --rss-generations 1  # the demo's
+if [ -f results/demo/calibration/model.yaml ]; then
+  echo "== flights through the nodes: SingleThreadedExecutor vs EventsExecutor (make demo's model)"
+  $PY src/flap_controller/benchmarks/bench_flights.py --repeats 2
+else
+  echo '== flights through the nodes: skipped (no results/demo/calibration/model.yaml: run make demo)'
+fi
