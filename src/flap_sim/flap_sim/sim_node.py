@@ -196,7 +196,9 @@ class SimNode(SimParameters, SimServices, Node):
             else:
                 self.sim.step_kinematics(self.genes)
             done += 1
-            self.publish()
+            # the joints at the step's end were sampled with its stages (index 2k + 2)
+            self.publish(joints=None if self.genes is not None else
+                         (q[2 * k + 2], qd[2 * k + 2]))
             if time.perf_counter() - start > wall_budget_s:
                 break
         if self.genes is None:
@@ -208,23 +210,29 @@ class SimNode(SimParameters, SimServices, Node):
                 f'flight invalid: {self.sim.snapshot().reason}; waiting for reset')
         return done
 
-    def publish(self, force: bool = False) -> None:
-        """Publish clock and state when their sim-time period is due (or ``force``)."""
+    def publish(self, force: bool = False,
+                joints: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        """Publish clock and state when their sim-time period is due (or ``force``);
+        ``joints``: the joint angles and rates at this time where already known."""
         if self.pub_state is None:
             return
         cfg, steps = self.config, self.sim.steps
         if cfg.publish_clock and (force or steps % cfg.clock_every_steps == 0):
             self.pub_clock.publish(convert.clock_msg(self.sim.t_s))
         if force or steps % cfg.state_every_steps == 0:
-            snap = self.snapshot()
+            snap = self.snapshot(joints)
             self.pub_state.publish(convert.flight_state_msg(snap, cfg.frame_id))
             self.pub_odom.publish(convert.odometry_msg(snap, cfg.frame_id, cfg.child_frame_id))
             self.pub_joints.publish(convert.joint_state_msg(snap))
 
-    def snapshot(self) -> Snapshot:
-        """The simulator's snapshot with the joints of the active command at its time."""
+    def snapshot(self, joints: tuple[np.ndarray, np.ndarray] | None = None) -> Snapshot:
+        """The simulator's snapshot with the joints of the active command at its time
+        (``joints``, the angles and rates there, when the caller has them already: sampling
+        the trajectory again for each state message cost 10 % of a lockstep flight)."""
         snap = self.sim.snapshot()
-        if self.genes is not None:
+        if joints is not None:
+            q, qd = joints
+        elif self.genes is not None:
             q, qd, _ = joint_angles(self.genes, snap.t_s)
         else:
             qs, qds, _ = self.buffer.sample(snap.t_s)

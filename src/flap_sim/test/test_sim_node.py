@@ -388,6 +388,14 @@ def test_lockstep_stream_matches_evaluate_batch(lock):
     assert power == pytest.approx(ref.power_w, rel=5e-3)
     assert max(abs(m.z - a.z) for m in lock.states if 2.0 <= stamp_s(m) <= 4.0) == \
         pytest.approx(ref.altitude_band_m, rel=0.05, abs=0.02)
+    # the joints of each state are the commanded gait's at the state's own time (a sample of
+    # the trajectory half a step off would be 0.01-0.04 rad away)
+    window = [m for m in lock.states if 2.0 <= stamp_s(m) <= 4.0]
+    assert len(window) >= 190
+    for m in window:
+        q, qd, _ = joint_angles(GAIT, stamp_s(m))
+        np.testing.assert_allclose(m.joint_angles, q, atol=1e-6)
+        np.testing.assert_allclose(m.joint_rates, qd, atol=1e-5)
 
 
 def test_action_matches_evaluate_batch(lock):
