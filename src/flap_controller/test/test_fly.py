@@ -8,6 +8,7 @@ import pytest
 
 from flap_controller.core.bagio import read_messages
 from flap_pipeline.cli import main as flap_main
+from flap_sim.orchestrator import ros_environment
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -110,3 +111,24 @@ def test_fly_rejects_bad_arguments(tmp_path, model_path, capsys):
     assert flap_main(['fly', '--model', str(model_path), '--schedule', '5:11', '--out',
                       str(tmp_path)]) == 2
     assert 'first step must be at time 0' in capsys.readouterr().err
+
+
+def test_flap_fly_spins_its_node_on_the_events_executor(tmp_path):
+    """`flap fly`'s own node takes every /clock and /flight_state message of its flights:
+    it spins on rclpy's EventsExecutor (flap_sim.ros_util.events_executor)."""
+    import threading
+
+    import rclpy
+
+    from flap_controller.fly import Flight, FlightSpec
+
+    spec = FlightSpec('probe', tmp_path, tmp_path / 'model.yaml', [(0.0, 11.0)], 1.0,
+                      domain_id=int(ros_environment()['ROS_DOMAIN_ID']))
+    flight = Flight(spec, threading.Event())
+    flight._open()
+    try:
+        assert type(flight.executor).__name__ == 'EventsExecutor'
+    finally:
+        flight.node.destroy_node()
+        flight.executor.shutdown()
+        rclpy.try_shutdown(context=flight.ctx)

@@ -228,7 +228,8 @@ class SimNode(SimParameters, SimServices, Node):
     def snapshot(self, joints: tuple[np.ndarray, np.ndarray] | None = None) -> Snapshot:
         """The simulator's snapshot with the joints of the active command at its time
         (``joints``, the angles and rates there, when the caller has them already: sampling
-        the trajectory again for each state message cost 10 % of a lockstep flight)."""
+        the trajectory again for each state message was a sixth of the sim's CPU in a
+        lockstep flight)."""
         snap = self.sim.snapshot()
         if joints is not None:
             q, qd = joints

@@ -1,12 +1,8 @@
 """``flap_sim.ros_util.events_executor``: the executor of the nodes that take a flight's
-messages (controller, recorder, ``flap fly``'s own node), and its way back."""
-
-import threading
-from pathlib import Path
+messages (controller, recorder, ``flap fly``'s own node; their own tests check they use it),
+and its way back."""
 
 import pytest
-
-from flap_sim.orchestrator import ros_environment
 
 
 @pytest.mark.ros
@@ -40,19 +36,3 @@ def test_the_events_executor_delivers_messages_and_single_puts_it_back(monkeypat
     finally:
         rclpy.try_shutdown(context=ctx)
 
-
-@pytest.mark.ros
-def test_flap_fly_spins_its_node_on_the_events_executor(tmp_path: Path):
-    from flap_controller.fly import Flight, FlightSpec
-
-    spec = FlightSpec('probe', tmp_path, tmp_path / 'model.yaml', [(0.0, 11.0)], 1.0,
-                      domain_id=int(ros_environment()['ROS_DOMAIN_ID']))
-    flight = Flight(spec, threading.Event())
-    flight._open()
-    try:
-        assert type(flight.executor).__name__ == 'EventsExecutor'
-    finally:
-        flight.node.destroy_node()
-        flight.executor.shutdown()
-        import rclpy
-        rclpy.try_shutdown(context=flight.ctx)
