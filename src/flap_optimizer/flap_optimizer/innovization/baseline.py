@@ -97,7 +97,7 @@ class BaselineResult:
 
 
 class _Tracker:
-    """One target's scoring of the batch's results: counts evaluations and keeps the best
+    """One target's scoring of its gaits' results: counts evaluations and keeps the best
     feasible one."""
 
     def __init__(self, target_mps: float, tolerance_mps: float) -> None:
@@ -106,19 +106,10 @@ class _Tracker:
         self.count = 0
         self.feasible = 0
         self.best: tuple[float, float, np.ndarray] | None = None
-        self._ready: dict[bytes, EvaluationResult] = {}
 
-    def prefetched(self, genes: np.ndarray, results: Sequence[EvaluationResult]) -> None:
-        """The batch's results for this target's gaits, which the next call scores."""
-        self._ready = {row.tobytes(): r for row, r in zip(genes, results, strict=True)}
-
-    def __call__(self, genes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        genes = np.atleast_2d(np.asarray(genes, dtype=np.float64))
-        try:
-            results = [self._ready[row.tobytes()] for row in genes]
-        except KeyError:
-            raise RuntimeError('a gait to score was not in the batch evaluated') from None
-        self._ready = {}
+    def score(self, genes: np.ndarray, results: Sequence[EvaluationResult]
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """Objective (power) and constraints (speed band, level flight) of ``genes``."""
         self.count += len(results)
         f = np.empty(len(results))
         g = np.empty((len(results), 2))
@@ -151,6 +142,8 @@ def optimize_targets(targets_mps: Sequence[float], evaluator: Evaluator,
                      initials: Sequence[np.ndarray | None]) -> list[BaselineResult]:
     """``optimize_target`` for each target (with its settings and initial population), the
     GAs advanced together and each generation's gaits of all of them evaluated in one call."""
+    from pymoo.problems.static import StaticProblem
+
     runs = [_setup(float(t), one, x0)
             for t, one, x0 in zip(targets_mps, settings, initials, strict=True)]
     while True:
@@ -158,23 +151,24 @@ def optimize_targets(targets_mps: Sequence[float], evaluator: Evaluator,
         if not live:
             break
         asked = [(algorithm, tracker, algorithm.ask()) for algorithm, tracker in live]
-        batch = [(tracker, np.asarray(infills.get('X'), dtype=np.float64))
-                 for _, tracker, infills in asked if infills is not None and len(infills)]
-        if batch:
-            genes = np.vstack([x for _, x in batch])
-            results = list(evaluator(genes))
-            if len(results) != genes.shape[0]:
-                raise RuntimeError(f'evaluator returned {len(results)} results for '
-                                   f'{genes.shape[0]} genomes')
-            start = 0
-            for tracker, x in batch:
-                tracker.prefetched(x, results[start:start + len(x)])
-                start += len(x)
-        for algorithm, _, infills in asked:  # as pymoo's Algorithm.next does
-            if infills is None:
+        xs = [np.empty((0, 8)) if infills is None else
+              np.asarray(infills.get('X'), dtype=np.float64).reshape(-1, 8)
+              for _, _, infills in asked]
+        genes = np.vstack(xs)
+        results = list(evaluator(genes)) if len(genes) else []
+        if len(results) != genes.shape[0]:
+            raise RuntimeError(f'evaluator returned {len(results)} results for '
+                               f'{genes.shape[0]} genomes')
+        start = 0
+        for (algorithm, tracker, infills), x in zip(asked, xs, strict=True):
+            if infills is None:  # as pymoo's Algorithm.next does
                 algorithm.tell()
                 continue
-            algorithm.evaluator.eval(algorithm.problem, infills, algorithm=algorithm)
+            f, g = tracker.score(x, results[start:start + len(x)])
+            start += len(x)
+            # the batch's values, handed to pymoo as the optimizer's runner does
+            algorithm.evaluator.eval(StaticProblem(algorithm.problem, F=f, G=g), infills,
+                                     algorithm=algorithm)
             algorithm.tell(infills=infills)
     return [_result(float(t), algorithm, tracker)
             for t, (algorithm, tracker) in zip(targets_mps, runs, strict=True)]
@@ -189,15 +183,8 @@ def _setup(target_mps: float, settings: BaselineSettings,
     from pymoo.operators.mutation.pm import PM
 
     tracker = _Tracker(target_mps, settings.tolerance_mps)
-
-    class _FixedSpeedProblem(Problem):
-        def __init__(self) -> None:
-            super().__init__(n_var=8, n_obj=1, n_ieq_constr=2, xl=DESIGN_LOWER,
-                             xu=DESIGN_UPPER)
-
-        def _evaluate(self, x: np.ndarray, out: dict, *args: Any, **kwargs: Any) -> None:
-            out['F'], out['G'] = tracker(x)
-
+    # power at a fixed speed; its values come from the batch (``optimize_targets``)
+    problem = Problem(n_var=8, n_obj=1, n_ieq_constr=2, xl=DESIGN_LOWER, xu=DESIGN_UPPER)
     pop = settings.population_size
     generations = max(1, settings.evaluations // pop)
     extra: dict[str, Any] = {}
@@ -209,7 +196,7 @@ def _setup(target_mps: float, settings: BaselineSettings,
         extra['sampling'] = x0
     algorithm = GA(pop_size=pop, n_offsprings=pop, crossover=SBX(prob=0.9, eta=10),
                    mutation=PM(eta=15), eliminate_duplicates=True, **extra)
-    algorithm.setup(_FixedSpeedProblem(), termination=('n_gen', generations),
+    algorithm.setup(problem, termination=('n_gen', generations),
                     seed=settings.seed, verbose=False)
     return algorithm, tracker
 
