@@ -15,7 +15,10 @@ Interfaces (names relative to the node namespace unless absolute):
   measured speed.
 * pub ``joint_command`` (trajectory_msgs/JointTrajectory): dense samples over ``horizon_s``
   from the latest simulation time, re-sent every ``publish_period_s`` (wall clock, so a lockstep
-  simulator waiting for coverage is always fed) and whenever coverage runs low.
+  simulator waiting for coverage is always fed) and whenever coverage runs low. In ``phugoid``
+  mode only a state read starts a chunk (coverage running low, a loop decision, a command;
+  the timer re-sends the last chunk unchanged), so a lockstep flight is the same whatever the
+  load: what is streamed depends on the states read, not on when they were read.
 * pub ``active_kinematics`` (flap_msgs/WingKinematics, TRANSIENT_LOCAL): the gait being flown,
   published when a switch completes (provenance for bags).
 * pub ``model_speed`` (std_msgs/Float64, TRANSIENT_LOCAL): the speed fed to the gait model.
@@ -42,7 +45,7 @@ from flap_controller.core.gait_model_file import load_gait_model
 from flap_controller.core.phugoid import Tolerances
 from flap_controller.core.phugoid_flight import DesignCache, PhugoidRunner, Stages
 from flap_controller.core.speed_plan import SpeedLoop, SpeedPlan
-from flap_controller.core.streaming import StreamPolicy, plan_chunk
+from flap_controller.core.streaming import StreamPolicy, command_time_s, plan_chunk
 from flap_controller.core.switching import KinematicsSwitcher, SwitchState
 from flap_controller.node_params import declare_config
 from flap_msgs.msg import FlightState, WingKinematics
@@ -108,6 +111,14 @@ class ControllerNode(Node):
             else:
                 self.create_subscription(FlightState, 'flight_state', self._on_flight_state, 50)
         self._dirty = False
+        # phugoid: chunks only where a state is read (a refill, a decision, a command), so
+        # what is streamed is a function of the states read, never of the wall clock
+        self._state_driven = self.phugoid is not None
+        self._last_chunk: JointTrajectory | None = None
+        self._clock_t: float | None = None  # latest /clock
+        self._last_state_wall = -math.inf  # when the last state's callback ended
+        # desired speeds held until the state of the latest /clock when they came is read
+        self._pending: list[tuple[float, float]] = []
         self._started_wall = time.monotonic()
         self._use_sim_time = bool(self.get_parameter('use_sim_time').value)
         self._last_publish_wall = -math.inf
@@ -131,6 +142,7 @@ class ControllerNode(Node):
 
     def _on_clock(self, msg: ClockMsg) -> None:
         t = time_to_seconds(msg.clock)
+        self._clock_t = t
         if self.phugoid is not None:  # the loop's own time base: the states it has read
             self._on_time(t, advance=self._t_sim is not None and t < self._t_sim - 1e-6)
             return
@@ -180,6 +192,9 @@ class ControllerNode(Node):
         t = self.sim_time()
         self._advance(t)
         self._plan_step(t)
+        if self._state_driven:
+            self._keep_alive()
+            return
         # re-send every period while simulation time moves (a paused or waiting simulator
         # gets a keep-alive each second instead of a flood of identical chunks)
         since = time.monotonic() - self._last_publish_wall
@@ -187,8 +202,21 @@ class ControllerNode(Node):
         if self._dirty or due or since >= 1.0 or self.policy.needs_refill(t):
             self._publish_chunk()
 
-    def _publish_chunk(self) -> None:
-        if self._t_sim is None and self._use_sim_time and (
+    def _keep_alive(self) -> None:
+        """State-driven streaming's timer: the first chunk once the clock wait is over, then
+        the last chunk again (unchanged: coverage never grows on the wall clock) after a
+        second without a chunk or a state (a sim waiting for a lost chunk; a second spent in
+        one callback, a loop's design, is not that)."""
+        if self._last_chunk is None:
+            self._publish_chunk()
+            return
+        now = time.monotonic()
+        if now - max(self._last_publish_wall, self._last_state_wall) >= 1.0:
+            self._last_publish_wall = now
+            self.traj_pub.publish(self._last_chunk)
+
+    def _publish_chunk(self, wait_for_clock: bool = True) -> None:
+        if wait_for_clock and self._t_sim is None and self._use_sim_time and (
                 time.monotonic() - self._started_wall < self.config.clock_wait_s):
             return  # a running simulator publishes /clock soon; a lockstep one waits at t = 0
         self._dirty = False
@@ -201,8 +229,9 @@ class ControllerNode(Node):
             self._warn('nonfinite', f'trajectory not published: {err}')
             return
         # once a /clock was seen the stamp is absolute sim time even when the plan starts at 0
-        self.traj_pub.publish(chunk_to_trajectory(chunk, self.config.joint_names,
-                                                  absolute=self._t_sim is not None))
+        self._last_chunk = chunk_to_trajectory(chunk, self.config.joint_names,
+                                               absolute=self._t_sim is not None)
+        self.traj_pub.publish(self._last_chunk)
         self.policy.sent(chunk)
 
     # -------------------------------------------------------------- commands
@@ -220,6 +249,17 @@ class ControllerNode(Node):
                        f'm/s); keeping {self.plan.model_speed_mps:g} m/s '
                        f'({self.rejected} rejected)')
             return
+        clock = self._clock_t
+        if self._pending or (self._state_driven and clock is not None and (
+                self._t_sim is None or self._t_sim < clock - 1e-9)):
+            # the sim publishes /clock before the state of that time, and the command may
+            # come before that state is read: taken once it is (_on_flight_state), so that
+            # it lands at the same point of the stream whichever came first
+            self._pending.append((-math.inf if clock is None else clock, v))
+            return
+        self._take_desired(v)
+
+    def _take_desired(self, v: float) -> None:
         clamped, was_clamped = self.model.clamp_speed(v)
         if was_clamped:
             domain = ' and '.join(f'[{p.speed_domain_mps[0]:g}, {p.speed_domain_mps[1]:g}]'
@@ -234,16 +274,20 @@ class ControllerNode(Node):
         self._command(target)
 
     def _command(self, speed_mps: float) -> None:
-        # never change what was already sent: a lockstep/fast simulator may be anywhere up to
-        # the end of the last trajectory, so a change takes effect at the end of coverage
-        t_cmd = max(self.sim_time() + self.config.command_lead_s, self.policy.covered_until_s)
+        if self._state_driven and self._last_chunk is None:
+            # the stream starts first, whether the clock wait is over or not, so that the first
+            # command lands at the same time whichever came first
+            self._publish_chunk(wait_for_clock=False)
+        # never change what was already sent
+        t_cmd = command_time_s(self.sim_time(), self.policy.covered_until_s,
+                               self.config.command_lead_s)
         result = self.switcher.command(self.model.kinematics(speed_mps), t_cmd)
         if result != 'unchanged':
             times = self.switcher.switch_times()
             when = f' (hold {times[0]:.3f} -> {times[1]:.3f} s)' if times else ''
             self.get_logger().info(f'speed {speed_mps:g} m/s: {result}{when}')
         self.speed_pub.publish(Float64(data=float(speed_mps)))
-        if time.monotonic() - self._last_publish_wall >= 0.005:
+        if self._state_driven or time.monotonic() - self._last_publish_wall >= 0.005:
             self._publish_chunk()
         else:  # a burst of commands: the 10 ms timer sends the latest plan
             self._dirty = True
@@ -261,15 +305,18 @@ class ControllerNode(Node):
         ramping = self.plan.goal_mps is not None and not self.staged  # (stages: loop on)
         if self.phugoid.on_sample(t, state, self.switcher, ramping,
                                   self.policy.covered_until_s):
-            self._dirty = True
-        if not self.staged:
-            return
-        mean = self.phugoid.beat_mean_mps  # next_stage starts the next stage's mean afresh
-        target = self.phugoid.next_stage(t, self.plan, self.stages)
-        if target is not None:
-            self.get_logger().info(f'stage done at t={t:.3f} s (wingbeat mean {mean:.3f} m/s): '
-                                   f'next {target:g} m/s toward {self.plan.desired_mps:g}')
-            self._command(target)
+            self._publish_chunk()  # at this state's time (state-driven streaming)
+        if self.staged:
+            mean = self.phugoid.beat_mean_mps  # next_stage starts the next stage's mean afresh
+            target = self.phugoid.next_stage(t, self.plan, self.stages)
+            if target is not None:
+                self.get_logger().info(
+                    f'stage done at t={t:.3f} s (wingbeat mean {mean:.3f} m/s): next '
+                    f'{target:g} m/s toward {self.plan.desired_mps:g}')
+                self._command(target)
+        while self._pending and t >= self._pending[0][0] - 1e-9:
+            self._take_desired(self._pending.pop(0)[1])
+        self._last_state_wall = time.monotonic()
 
     def _on_odom(self, msg: Odometry) -> None:
         self.averager.add(time_to_seconds(msg.header.stamp), float(msg.twist.twist.linear.x))

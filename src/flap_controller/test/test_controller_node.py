@@ -436,3 +436,58 @@ def test_the_controller_spins_on_the_events_executor(controller):
     proc, _ = controller()
     assert wait_until(lambda: 'spinning on ' in proc.log_text(), 30.0), proc.log_text()
     assert 'spinning on EventsExecutor\n' in proc.log_text()
+
+
+def _hold_after_command(controller, desired_first):
+    """Where the phugoid-mode controller's switch to 15 m/s starts when the desired speed comes
+    at the sim's pause at T, before or after the state of T (T: a state where the controller
+    refills its stream)."""
+    proc, _ = controller('closed_loop:=true', 'closed_loop_mode:=phugoid',
+                         'phugoid_stage_mps:=0.0')
+    sim = FakeSim('lockstep')
+    try:
+        assert sim.wait_for(lambda: sim.latest is not None, 20.0), proc.log_text()
+        assert sim.wait_for(lambda: sim.speed_pub.get_subscription_count() >= 1, 10.0)
+
+        def state(t):
+            clock = sim.publish_clock()
+            fs = sim.FlightState()
+            fs.header.stamp = clock.clock
+            fs.z, fs.vx = 0.0, 11.0
+            sim.state_pub.publish(fs)
+
+        while True:  # states every 10 ms, within coverage, until a refill is due at T >= 1 s
+            t = round(sim.t + 0.01, 6)
+            assert sim.wait_for(lambda t=t: t <= sim.covered() + 1e-9, 10.0), proc.log_text()
+            if t >= 1.0 and t >= sim.covered() - 0.25:
+                break
+            sim.t = t
+            state(t)
+        sim.wait_for(lambda: False, 0.3)  # every state read
+        sim.t = t
+        if desired_first:  # the sim publishes /clock before the state of its time
+            sim.publish_clock()
+            sim.speed_pub.publish(sim.Float64(data=15.0))
+            sim.wait_for(lambda: False, 0.3)  # read, before the state
+            state(t)
+        else:
+            state(t)
+            sim.wait_for(lambda: False, 0.3)
+            sim.speed_pub.publish(sim.Float64(data=15.0))
+        assert sim.wait_for(lambda: 15.0 in sim.model_speed, 10.0), proc.log_text()
+        line = next(x for x in proc.log_text().splitlines() if 'speed 15 m/s: scheduled' in x)
+        return t, float(line.split('(hold ')[1].split(' ->')[0])
+    finally:
+        sim.close()
+        proc.stop()
+
+
+def test_a_desired_speed_before_the_state_of_its_time_lands_where_it_would_after(controller):
+    """Phugoid mode: a desired speed read before the state of the latest /clock waits for that
+    state, so it lands where it would have landed after it (``flap fly`` publishes it at the
+    sim's pause, and which of the two the controller reads first is a race)."""
+    t_a, after = _hold_after_command(controller, desired_first=False)
+    t_b, before = _hold_after_command(controller, desired_first=True)
+    assert t_a == t_b
+    assert after >= t_a + 0.5  # after the chunk that the state of T started
+    assert before == after

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from flap_controller.core.streaming import command_time_s
 from flap_controller.core.switching import (
     KinematicsSwitcher,
     SwitchState,
@@ -127,6 +128,26 @@ def test_command_ahead_never_changes_the_timeline_before_it():
     np.testing.assert_array_equal(before[early], after[early])
     assert sw.state_at(1.10) is SwitchState.WAITING_ZERO
     assert_continuous(sw, 1.0, sw.switch_times()[1] + 0.3)
+
+
+def test_a_command_at_its_command_time_keeps_the_last_knot_streamed():
+    """The dihedral inside the band where the stream ends: a command at that very knot holds
+    the dihedral there and changes the rate already sent (the reason for
+    ``command_time_s``); at ``command_time_s`` every knot up to the end is kept."""
+    covered = band_entry_time(GA, 2.0, THR) + 1e-3  # inside the band
+    assert abs(gait_state(GA, np.array([covered]))[0][0, 0]) <= THR
+    knots = covered - 0.005 * np.arange(5)
+    sent = make().sample(knots)
+    at_end = make()
+    at_end.command(GB, covered)
+    assert np.abs(at_end.sample(knots)[1] - sent[1]).max() > 1.0  # the rate at the end changed
+    sw = make()
+    t_cmd = command_time_s(covered - 0.3, covered, 0.05)
+    assert covered < t_cmd <= covered + 1e-5
+    assert sw.command(GB, t_cmd) == 'scheduled'
+    for a, b in zip(sw.sample(knots), sent, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert sw.switch_times()[0] == pytest.approx(t_cmd, abs=1e-9)  # the hold starts at once
 
 
 def test_twists_are_c2_continuous_at_both_ends():

@@ -33,18 +33,63 @@ from flap_controller.core.analysis import FlightSeries
 from flap_controller.core.config import ControllerConfig, check_range
 from flap_controller.core.phugoid import PhugoidDesign, PhugoidLoop, Tolerances, design_loop
 from flap_controller.core.speed_plan import SpeedPlan
+from flap_controller.core.streaming import command_time_s
 from flap_controller.core.switching import KinematicsSwitcher, SwitchState
+from flap_sim.core.sim_config import SimConfig
 from flap_sim.core.simulator import Simulator
+from flap_sim.core.trajectory import quintic_hermite
 
 
-def fly_timeline(sim: Simulator, switcher: KinematicsSwitcher, n: int) -> int:
-    """Advance ``sim`` ``n`` steps on the switcher's joints (start, middle, end of each step)."""
+def fly_timeline(sim: Simulator, switcher: KinematicsSwitcher, n: int,
+                 knot_dt_s: float | None = None) -> int:
+    """Advance ``sim`` ``n`` steps on the switcher's joints (start, middle, end of each step).
+
+    ``knot_dt_s``: the joints between knots ``knot_dt_s`` apart come from the sim's quintic
+    Hermite through them (as the sim node flies the controller's chunks); None: sampled at
+    every stage time.
+    """
     if n <= 0:
         return 0
     dt = sim.protocol.dt_s
     t = sim.t_s + 0.5 * dt * np.arange(2 * n + 1)
-    q, qd, qdd = switcher.sample(t)
+    if knot_dt_s is None:
+        q, qd, qdd = switcher.sample(t)
+    else:
+        k = np.floor(t / knot_dt_s + 1e-9).astype(np.int64)
+        first = int(k[0])
+        kq, kqd, kqdd = switcher.sample(np.arange(first, int(k[-1]) + 2) * knot_dt_s)
+        i = k - first
+        q, qd, qdd = quintic_hermite(t, k * knot_dt_s, np.full(t.size, knot_dt_s), kq[i],
+                                     kqd[i], kqdd[i], kq[i + 1], kqd[i + 1], kqdd[i + 1])
     return sim.step_many_staged(q, qd, qdd)
+
+
+class NodeStream:
+    """Where the ``controller`` node's stream ends, in its ``phugoid`` mode (state-driven).
+
+    The node starts a chunk only where it reads a state: when the state is within
+    ``refill_lead_s`` of the end (``on_state``), after a loop decision or a command
+    (``sent``); each chunk runs ``horizon_s`` from the state's time floored to the sample
+    grid. The first chunk starts at t = 0.
+    """
+
+    def __init__(self, horizon_s: float, refill_lead_s: float, sample_dt_s: float) -> None:
+        self.horizon_s = float(horizon_s)
+        self.refill_lead_s = float(refill_lead_s)
+        self.sample_dt_s = float(sample_dt_s)
+        self.covered_until_s = 0.0
+        self.sent(0.0)
+
+    def sent(self, t_s: float) -> None:
+        """A chunk published at the state time ``t_s`` (``streaming.plan_chunk``'s grid)."""
+        t0 = math.floor(t_s / self.sample_dt_s + 1e-9) * self.sample_dt_s
+        self.covered_until_s = t0 + math.ceil(self.horizon_s / self.sample_dt_s - 1e-9) * (
+            self.sample_dt_s)
+
+    def on_state(self, t_s: float) -> None:
+        """The refill the node makes on reading the state at ``t_s``, if it makes one."""
+        if t_s >= self.covered_until_s - self.refill_lead_s:
+            self.sent(t_s)
 
 
 def delay_beats(period_s: float, horizon_s: float, lead_s: float) -> int:
@@ -229,14 +274,17 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
                  min_hold_s: float = 0.05, ramp_dwell_s: float = 2.0,
                  lead_s: float = 0.05, horizon_s: float = 0.5,
                  command_delay_s: float | None = None,
-                 stages: Stages | None = None) -> FlightSeries:
+                 stages: Stages | None = None,
+                 refill_lead_s: float = ControllerConfig.refill_lead_s) -> FlightSeries:
     """Fly ``schedule`` ((t_s, desired m/s), first at 0) for ``duration_s`` on the simulator.
 
     ``model`` is a gait model (``load_gait_model``). Returns the flight's series (one sample a
     step; ``periods`` from the gaits flown, ``desired`` from the schedule).
     ``command_delay_s``: how long after a command (a new desired speed, a ramp step) its gait
-    change may start; None: ``horizon_s``, the end of what the node has streamed by then
-    (``lead_s`` is the node's own lead, which the loop's design delay counts).
+    change may start, and the loop sees every step; None: as the node, at the end of what it
+    has streamed by then (``lead_s`` at least; with the loop the node's state-driven stream,
+    ``NodeStream``, and the loop reads the states at the sim node's ``state_rate_hz``;
+    without it ``horizon_s`` later).
     ``stages``: how the loop reaches a far desired speed (None: ``Stages()``, the node's
     defaults; ``Stages(step_mps=0)``: at once); without the loop a change is one switch (the
     paper's rule), through a piecewise model's edge.
@@ -249,6 +297,19 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
     sim = Simulator()
     sim.reset(initial_speed_mps)
     dt = sim.protocol.dt_s
+    stream = (NodeStream(horizon_s, refill_lead_s, ControllerConfig.sample_dt_s)
+              if loop and command_delay_s is None else None)
+    every = SimConfig(dt_s=dt).state_every_steps if stream is not None else 1
+    knots = ControllerConfig.sample_dt_s if stream is not None else None
+
+    def command(speed_mps: float, t_s: float) -> None:
+        """The gait of ``speed_mps`` commanded at ``t_s``, as the node does."""
+        if stream is None:
+            switcher.command(model.kinematics(speed_mps), t_s + delay_s)  # type: ignore
+            return
+        switcher.command(model.kinematics(speed_mps),  # type: ignore[attr-defined]
+                         command_time_s(t_s, stream.covered_until_s, lead_s))
+        stream.sent(t_s)
     stages = stages or Stages()
     staged = loop and stages.step_mps > 0.0
     # with the loop the first gait is the start's (as `flap fly --closed-loop` starts the
@@ -274,15 +335,15 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
             if kind == 'speed':
                 desired, _ = model.clamp_speed(value)  # type: ignore[attr-defined]
                 target = plan.desire(desired)
-                switcher.command(model.kinematics(target), t + delay_s)  # type: ignore
                 runner.new_desired(target if staged else desired)
+                command(target, t)
             elif isinstance(value, Disturbance):
                 _disturb(sim, value)
         flying = switcher.state_at(t) is SwitchState.FLYING
         step = plan.tick(t, switcher.segments[-1].t_start_s if flying else None,
                          float(switcher.active_genes(t)[1]))
         if step is not None:
-            switcher.command(model.kinematics(step.speed_mps), t + delay_s)  # type: ignore
+            command(step.speed_mps, t)
             runner.new_desired(runner.desired_mps or v0)
         period = float(switcher.target_genes[1])
         nxt = (math.floor(t / period + 0.5 * dt / period) + 1) * period
@@ -293,16 +354,21 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
         ts = t + dt * np.arange(1, n + 1)
         record = np.zeros((n, 6))
         for i in range(n):
-            if fly_timeline(sim, switcher, 1) < 1:
+            if fly_timeline(sim, switcher, 1, knots) < 1:
                 break
             y = record[i] = sim.state
-            if loop:
-                runner.on_sample(sim.t_s, y[1:], switcher,
-                                 plan.goal_mps is not None and not staged, sim.t_s + horizon_s)
-                stage = runner.next_stage(sim.t_s, plan, stages) if staged else None
+            if loop and sim.steps % every == 0:  # a state message, as the node reads them
+                t_state = sim.t_s
+                if stream is not None:
+                    stream.on_state(t_state)
+                covered = t_state + horizon_s if stream is None else stream.covered_until_s
+                if runner.on_sample(t_state, y[1:], switcher,
+                                    plan.goal_mps is not None and not staged,
+                                    covered) and stream is not None:
+                    stream.sent(t_state)
+                stage = runner.next_stage(t_state, plan, stages) if staged else None
                 if stage is not None:
-                    switcher.command(model.kinematics(stage),  # type: ignore[attr-defined]
-                                     sim.t_s + delay_s)
+                    command(stage, t_state)
         done = sim.steps - start
         for i in range(done):
             rows.append((float(ts[i]), record[i, 0], record[i, 1], record[i, 3]))

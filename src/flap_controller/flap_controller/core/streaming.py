@@ -61,6 +61,18 @@ def plan_chunk(switcher: KinematicsSwitcher, t_now_s: float, dt_s: float, horizo
     return TrajectoryChunk(t0, rel, q, qd, qdd)
 
 
+#: A command's gait change starts this long after the end of what was streamed (s).
+AFTER_COVERAGE_S = 1e-6
+
+
+def command_time_s(t_now_s: float, covered_until_s: float, lead_s: float) -> float:
+    """The earliest time a command read at ``t_now_s`` may change the joints: ``lead_s``
+    ahead and after everything streamed (a lockstep or fast simulator may be anywhere up to its
+    end). Just after its last knot, not at it: a switch whose hold starts at once stops the
+    dihedral there, and the knot sent keeps the rate it was sent with."""
+    return max(t_now_s + lead_s, covered_until_s + AFTER_COVERAGE_S)
+
+
 class StreamPolicy:
     """When to send the next chunk: every period, or when coverage runs low."""
 
