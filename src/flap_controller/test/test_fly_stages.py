@@ -15,8 +15,8 @@ from flap_controller.fly import FlightSpec, run_flights
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-#: 15 s after the 11 m/s command: how long the loop takes to settle swings from run to run with
-#: where the switches land (issue 14); with 10 s a CI run on host D ended 4.9 % fast.
+#: 15 s after the 11 m/s command (with 10 s a CI run on host D ended 4.9 % fast, when where the
+#: switches landed still depended on the wall clock; the flight is the same every run now).
 DURATION_S = 22.0
 
 
