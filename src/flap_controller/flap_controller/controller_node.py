@@ -18,7 +18,9 @@ Interfaces (names relative to the node namespace unless absolute):
   simulator waiting for coverage is always fed) and whenever coverage runs low. In ``phugoid``
   mode only a state read starts a chunk (coverage running low, a loop decision, a command;
   the timer re-sends the last chunk unchanged), so a lockstep flight is the same whatever the
-  load: what is streamed depends on the states read, not on when they were read.
+  load: what is streamed depends on the states read, not on when they were read. The state of
+  a pause (the sim publishes its time's state again) is answered with the last chunk again:
+  every state up to the pause has been read (``flap fly`` waits for that at the end).
 * pub ``active_kinematics`` (flap_msgs/WingKinematics, TRANSIENT_LOCAL): the gait being flown,
   published when a switch completes (provenance for bags).
 * pub ``model_speed`` (std_msgs/Float64, TRANSIENT_LOCAL): the speed fed to the gait model.
@@ -210,10 +212,14 @@ class ControllerNode(Node):
         if self._last_chunk is None:
             self._publish_chunk()
             return
-        now = time.monotonic()
-        if now - max(self._last_publish_wall, self._last_state_wall) >= 1.0:
-            self._last_publish_wall = now
-            self.traj_pub.publish(self._last_chunk)
+        if time.monotonic() - max(self._last_publish_wall, self._last_state_wall) >= 1.0:
+            self._resend()
+
+    def _resend(self) -> None:
+        """The last chunk again, unchanged."""
+        assert self._last_chunk is not None
+        self._last_publish_wall = time.monotonic()
+        self.traj_pub.publish(self._last_chunk)
 
     def _publish_chunk(self, wait_for_clock: bool = True) -> None:
         if wait_for_clock and self._t_sim is None and self._use_sim_time and (
@@ -300,6 +306,7 @@ class ControllerNode(Node):
         if self.phugoid is None:
             self.averager.add(t, float(msg.vx))
             return
+        repeated = self._t_sim is not None and abs(t - self._t_sim) < 1e-9
         self._on_time(t)
         state = np.array([msg.z, msg.pitch, msg.vx, msg.vz, msg.pitch_rate], dtype=np.float64)
         ramping = self.plan.goal_mps is not None and not self.staged  # (stages: loop on)
@@ -316,6 +323,10 @@ class ControllerNode(Node):
                 self._command(target)
         while self._pending and t >= self._pending[0][0] - 1e-9:
             self._take_desired(self._pending.pop(0)[1])
+        if repeated and self._last_chunk is not None:
+            # the sim says so when it pauses (the state of its time again): the last chunk
+            # again tells a driver that every state up to the pause has been read
+            self._resend()
         self._last_state_wall = time.monotonic()
 
     def _on_odom(self, msg: Odometry) -> None:

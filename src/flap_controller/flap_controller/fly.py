@@ -206,6 +206,7 @@ class Flight:
         self.answers = 0  # /model_speed messages: the controller answers each desired speed
         self.chunks = 0  # /joint_command messages seen
         self.chunk_t_s = -1.0  # latest chunk start (the controller's time)
+        self.resent_at_s = -1.0  # the sim time when the controller last re-sent its last chunk
         self.dt_s = 0.0  # the sim's step, asked once it is up
         self.pending = list(spec.disturbances)  # not applied yet, in time order
         self.applied: list[tuple[float, str]] = []  # sim time and answer of those applied
@@ -252,7 +253,10 @@ class Flight:
 
     def _on_chunk(self, msg: JointTrajectory) -> None:
         self.chunks += 1
-        self.chunk_t_s = max(self.chunk_t_s, _stamp_s(msg.header.stamp))
+        t = _stamp_s(msg.header.stamp)
+        if t == self.chunk_t_s:  # the last chunk again: every state so far read (phugoid mode)
+            self.resent_at_s = self.t_sim_s
+        self.chunk_t_s = max(self.chunk_t_s, t)
 
     def spin_until(self, predicate: Callable[[], bool], timeout_s: float) -> bool:
         """Spin until ``predicate()`` holds (True) or ``timeout_s`` passes (False); raises
@@ -496,9 +500,13 @@ class Flight:
         is recorded, and nothing is flown past the end meanwhile."""
         spec = self.spec
         self._pause(True)
-        if not self.invalid_reason and not self.spin_until(
-                lambda: self.chunk_t_s >= min(self.t_sim_s, spec.duration_s) - 0.05,
-                ANSWER_TIMEOUT_S):
+        # caught up: a chunk from the end, or (phugoid mode, whose chunks start only where a
+        # refill or decision falls) the last chunk re-sent at the end
+        def caught_up() -> bool:
+            end = min(self.t_sim_s, spec.duration_s)
+            return self.chunk_t_s >= end - 0.05 or self.resent_at_s >= end - 1e-6
+
+        if not self.invalid_reason and not self.spin_until(caught_up, ANSWER_TIMEOUT_S):
             LOG.warning('flight %s: the controller did not reach the end (%.2f s) within %g s',
                         spec.name, self.chunk_t_s, ANSWER_TIMEOUT_S)
         self.spin_until(lambda: False, SETTLE_S)  # the recorder receives the last messages

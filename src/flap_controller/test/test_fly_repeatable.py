@@ -8,6 +8,7 @@ reads a state and takes a desired speed at the state of the sim's pause (``contr
 when its timer extended the stream, the same schedule differed by metres from the first
 command on (docs/sim_node.md)."""
 
+import logging
 import random
 
 import numpy as np
@@ -31,7 +32,8 @@ def _states(bag):
     return rows
 
 
-def test_two_runs_of_one_closed_loop_schedule_fly_the_same_states(tmp_path, demo_model):
+def test_two_runs_of_one_closed_loop_schedule_fly_the_same_states(tmp_path, demo_model, caplog):
+    caplog.set_level(logging.WARNING, logger='flap_controller.fly')
     model = tmp_path / 'model.yaml'
     save_gait_model(demo_model, model)
     domain = random.SystemRandom().randint(1, 100)
@@ -41,6 +43,8 @@ def test_two_runs_of_one_closed_loop_schedule_fly_the_same_states(tmp_path, demo
                         controller_params=['closed_loop_mode:=phugoid'])
              for i in range(2)]
     first, second = (_states(bag) for bag in run_flights(specs, 2))
+    # the controller told flap fly it had read every state (its last chunk again at the end)
+    assert 'did not reach the end' not in caplog.text
     assert len(first) == len(second) >= 1100, (len(first), len(second))
     assert first.keys() == second.keys()
     times = sorted(first)
