@@ -51,17 +51,22 @@ def fly_timeline(sim: Simulator, switcher: KinematicsSwitcher, n: int,
     if n <= 0:
         return 0
     dt = sim.protocol.dt_s
-    t = sim.t_s + 0.5 * dt * np.arange(2 * n + 1)
+    return sim.step_many_staged(*stage_joints(switcher, sim.t_s + 0.5 * dt * np.arange(2 * n + 1),
+                                              knot_dt_s))
+
+
+def stage_joints(switcher: KinematicsSwitcher, t: np.ndarray, knot_dt_s: float | None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The joints at the times ``t``: the switcher's, or (``knot_dt_s``) the sim's quintic
+    Hermite through its knots ``knot_dt_s`` apart."""
     if knot_dt_s is None:
-        q, qd, qdd = switcher.sample(t)
-    else:
-        k = np.floor(t / knot_dt_s + 1e-9).astype(np.int64)
-        first = int(k[0])
-        kq, kqd, kqdd = switcher.sample(np.arange(first, int(k[-1]) + 2) * knot_dt_s)
-        i = k - first
-        q, qd, qdd = quintic_hermite(t, k * knot_dt_s, np.full(t.size, knot_dt_s), kq[i],
-                                     kqd[i], kqdd[i], kq[i + 1], kqd[i + 1], kqdd[i + 1])
-    return sim.step_many_staged(q, qd, qdd)
+        return switcher.sample(t)
+    k = np.floor(t / knot_dt_s + 1e-9).astype(np.int64)
+    first = int(k[0])
+    kq, kqd, kqdd = switcher.sample(np.arange(first, int(k[-1]) + 2) * knot_dt_s)
+    i = k - first
+    return quintic_hermite(t, k * knot_dt_s, np.full(t.size, knot_dt_s), kq[i], kqd[i],
+                           kqdd[i], kq[i + 1], kqd[i + 1], kqdd[i + 1])
 
 
 class NodeStream:
@@ -301,6 +306,7 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
               if loop and command_delay_s is None else None)
     every = SimConfig(dt_s=dt).state_every_steps if stream is not None else 1
     knots = ControllerConfig.sample_dt_s if stream is not None else None
+    ahead: tuple[int, int, np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def command(speed_mps: float, t_s: float) -> None:
         """The gait of ``speed_mps`` commanded at ``t_s``, as the node does."""
@@ -354,8 +360,17 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
         ts = t + dt * np.arange(1, n + 1)
         record = np.zeros((n, 6))
         for i in range(n):
-            if fly_timeline(sim, switcher, 1, knots) < 1:
-                break
+            if stream is None:
+                if fly_timeline(sim, switcher, 1) < 1:
+                    break
+            else:  # the joints up to the stream's end at once: nothing changes them any more
+                if ahead is None or not ahead[0] <= sim.steps < ahead[0] + ahead[1]:
+                    m = max(1, round((stream.covered_until_s - sim.t_s) / dt))
+                    ahead = (sim.steps, m, *stage_joints(
+                        switcher, sim.t_s + 0.5 * dt * np.arange(2 * m + 1), knots))
+                r = slice(2 * (sim.steps - ahead[0]), 2 * (sim.steps - ahead[0]) + 3)
+                if sim.step_many_staged(ahead[2][r], ahead[3][r], ahead[4][r]) < 1:
+                    break
             y = record[i] = sim.state
             if loop and sim.steps % every == 0:  # a state message, as the node reads them
                 t_state = sim.t_s
