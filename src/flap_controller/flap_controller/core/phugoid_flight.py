@@ -33,7 +33,7 @@ from flap_controller.core.analysis import FlightSeries
 from flap_controller.core.config import ControllerConfig, check_range
 from flap_controller.core.phugoid import PhugoidDesign, PhugoidLoop, Tolerances, design_loop
 from flap_controller.core.speed_plan import SpeedPlan
-from flap_controller.core.streaming import command_time_s
+from flap_controller.core.streaming import StreamPolicy, chunk_grid, command_time_s
 from flap_controller.core.switching import KinematicsSwitcher, SwitchState
 from flap_sim.core.sim_config import SimConfig
 from flap_sim.core.simulator import Simulator
@@ -69,32 +69,52 @@ def stage_joints(switcher: KinematicsSwitcher, t: np.ndarray, knot_dt_s: float |
                            kqdd[i], kq[i + 1], kqd[i + 1], kqdd[i + 1])
 
 
-class NodeStream:
+class NodeStream(StreamPolicy):
     """Where the ``controller`` node's stream ends, in its ``phugoid`` mode (state-driven).
 
     The node starts a chunk only where it reads a state: when the state is within
     ``refill_lead_s`` of the end (``on_state``), after a loop decision or a command
-    (``sent``); each chunk runs ``horizon_s`` from the state's time floored to the sample
-    grid. The first chunk starts at t = 0.
+    (``sent_at``); each chunk is ``plan_chunk``'s from the state's time. The first chunk
+    starts at t = 0.
     """
 
     def __init__(self, horizon_s: float, refill_lead_s: float, sample_dt_s: float) -> None:
+        super().__init__(refill_lead_s)
         self.horizon_s = float(horizon_s)
-        self.refill_lead_s = float(refill_lead_s)
         self.sample_dt_s = float(sample_dt_s)
-        self.covered_until_s = 0.0
-        self.sent(0.0)
+        self.sent_at(0.0)
 
-    def sent(self, t_s: float) -> None:
-        """A chunk published at the state time ``t_s`` (``streaming.plan_chunk``'s grid)."""
-        t0 = math.floor(t_s / self.sample_dt_s + 1e-9) * self.sample_dt_s
-        self.covered_until_s = t0 + math.ceil(self.horizon_s / self.sample_dt_s - 1e-9) * (
-            self.sample_dt_s)
+    def sent_at(self, t_s: float) -> None:
+        """A chunk published at the state time ``t_s``."""
+        k0, n = chunk_grid(t_s, self.sample_dt_s, self.horizon_s)
+        self.covered_until_s = k0 * self.sample_dt_s + (n - 1) * self.sample_dt_s
 
     def on_state(self, t_s: float) -> None:
         """The refill the node makes on reading the state at ``t_s``, if it makes one."""
-        if t_s >= self.covered_until_s - self.refill_lead_s:
-            self.sent(t_s)
+        if self.needs_refill(t_s):
+            self.sent_at(t_s)
+
+
+class _Lookahead:
+    """The joints from now to the stream's end, sampled at once (nothing can change them any
+    more), through the sim's quintic of the knots ``knot_dt_s`` apart."""
+
+    def __init__(self, knot_dt_s: float) -> None:
+        self.knot_dt_s = knot_dt_s
+        self.first, self.n = 0, 0
+        self.joints: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def step(self, sim: Simulator, switcher: KinematicsSwitcher, covered_until_s: float) -> int:
+        """One step of ``sim``; its joints sampled afresh up to ``covered_until_s`` when the
+        last samples are used up."""
+        dt = sim.protocol.dt_s
+        if self.joints is None or not 0 <= sim.steps - self.first < self.n:
+            self.first, self.n = sim.steps, max(1, round((covered_until_s - sim.t_s) / dt))
+            self.joints = stage_joints(switcher, sim.t_s + 0.5 * dt * np.arange(2 * self.n + 1),
+                                       self.knot_dt_s)
+        j = 2 * (sim.steps - self.first)
+        q, qd, qdd = (a[j:j + 3] for a in self.joints)
+        return sim.step_many_staged(q, qd, qdd)
 
 
 def delay_beats(period_s: float, horizon_s: float, lead_s: float) -> int:
@@ -305,8 +325,7 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
     stream = (NodeStream(horizon_s, refill_lead_s, ControllerConfig.sample_dt_s)
               if loop and command_delay_s is None else None)
     every = SimConfig(dt_s=dt).state_every_steps if stream is not None else 1
-    knots = ControllerConfig.sample_dt_s if stream is not None else None
-    ahead: tuple[int, int, np.ndarray, np.ndarray, np.ndarray] | None = None
+    ahead = _Lookahead(ControllerConfig.sample_dt_s)
 
     def command(speed_mps: float, t_s: float) -> None:
         """The gait of ``speed_mps`` commanded at ``t_s``, as the node does."""
@@ -315,7 +334,7 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
             return
         switcher.command(model.kinematics(speed_mps),  # type: ignore[attr-defined]
                          command_time_s(t_s, stream.covered_until_s, lead_s))
-        stream.sent(t_s)
+        stream.sent_at(t_s)
     stages = stages or Stages()
     staged = loop and stages.step_mps > 0.0
     # with the loop the first gait is the start's (as `flap fly --closed-loop` starts the
@@ -360,17 +379,10 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
         ts = t + dt * np.arange(1, n + 1)
         record = np.zeros((n, 6))
         for i in range(n):
-            if stream is None:
-                if fly_timeline(sim, switcher, 1) < 1:
-                    break
-            else:  # the joints up to the stream's end at once: nothing changes them any more
-                if ahead is None or not ahead[0] <= sim.steps < ahead[0] + ahead[1]:
-                    m = max(1, round((stream.covered_until_s - sim.t_s) / dt))
-                    ahead = (sim.steps, m, *stage_joints(
-                        switcher, sim.t_s + 0.5 * dt * np.arange(2 * m + 1), knots))
-                r = slice(2 * (sim.steps - ahead[0]), 2 * (sim.steps - ahead[0]) + 3)
-                if sim.step_many_staged(ahead[2][r], ahead[3][r], ahead[4][r]) < 1:
-                    break
+            flown = (fly_timeline(sim, switcher, 1) if stream is None
+                     else ahead.step(sim, switcher, stream.covered_until_s))
+            if flown < 1:
+                break
             y = record[i] = sim.state
             if loop and sim.steps % every == 0:  # a state message, as the node reads them
                 t_state = sim.t_s
@@ -380,7 +392,7 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
                 if runner.on_sample(t_state, y[1:], switcher,
                                     plan.goal_mps is not None and not staged,
                                     covered) and stream is not None:
-                    stream.sent(t_state)
+                    stream.sent_at(t_state)
                 stage = runner.next_stage(t_state, plan, stages) if staged else None
                 if stage is not None:
                     command(stage, t_state)

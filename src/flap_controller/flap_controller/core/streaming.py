@@ -37,6 +37,11 @@ class TrajectoryChunk:
         return self.t0_s + float(self.time_from_start_s[-1])
 
 
+def chunk_grid(t_now_s: float, dt_s: float, horizon_s: float) -> tuple[int, int]:
+    """First knot index (``t_now_s`` floored to the grid) and knot count of a chunk."""
+    return math.floor(t_now_s / dt_s + 1e-9), int(math.ceil(horizon_s / dt_s - 1e-9)) + 1
+
+
 def plan_chunk(switcher: KinematicsSwitcher, t_now_s: float, dt_s: float, horizon_s: float,
                six_joints: bool = False) -> TrajectoryChunk:
     """Sample the timeline from ``t_now_s`` (floored to the grid) over ``horizon_s``.
@@ -46,9 +51,8 @@ def plan_chunk(switcher: KinematicsSwitcher, t_now_s: float, dt_s: float, horizo
     ValueError
         If any sample is non-finite (never published).
     """
-    k0 = math.floor(t_now_s / dt_s + 1e-9)
+    k0, n = chunk_grid(t_now_s, dt_s, horizon_s)
     t0 = k0 * dt_s
-    n = int(math.ceil(horizon_s / dt_s - 1e-9)) + 1
     rel = np.arange(n) * dt_s
     # sampled at (k0 + i) dt, not t0 + i dt: every chunk gives knot k exactly the same values
     q, qd, qdd = switcher.sample((k0 + np.arange(n)) * dt_s)
