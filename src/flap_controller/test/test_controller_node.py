@@ -84,6 +84,12 @@ class FakeSim:
                 return True
         return False
 
+    def connected(self, state=False):
+        """Whether the controller's subscriptions to what this sim publishes are matched: a
+        /clock sent before it is lost, and a fast sim runs past the stream unseen."""
+        pubs = [self.clock_pub, self.speed_pub] + ([self.state_pub] if state else [])
+        return all(p.get_subscription_count() >= 1 for p in pubs)
+
     def covered(self):
         return -1.0 if self.latest is None else self.latest[1][-1]
 
@@ -178,7 +184,7 @@ def test_streams_and_switches_in_sim_time(controller, mode):
             proc.log_text()
         np.testing.assert_allclose(
             [sim.active[-1].period], [model.kinematics(11.0)[1]], atol=1e-12)
-        assert sim.wait_for(lambda: sim.speed_pub.get_subscription_count() >= 1, 10.0)
+        assert sim.wait_for(sim.connected, 10.0)
         sent = {}
 
         def on_step(t):
@@ -208,7 +214,7 @@ def test_fuzz_desired_speed_1000_messages(controller):
     proc, model = controller()
     sim = FakeSim('lockstep')  # the clock advances only within coverage (as lockstep)
     try:
-        assert sim.wait_for(lambda: sim.speed_pub.get_subscription_count() >= 1, 20.0)
+        assert sim.wait_for(sim.connected, 20.0)
         assert sim.wait_for(lambda: sim.latest is not None, 20.0)
         rng = random.Random(1234)
         specials = [math.nan, math.inf, -math.inf, -1.0, -1e300, 0.0, 1e300, 5e-324, -0.0,
@@ -261,7 +267,7 @@ def test_closed_loop_removes_a_steady_offset(controller):
     sim = FakeSim('lockstep', vx_of_model_speed=lambda v: v - 1.5)
     try:
         assert sim.wait_for(lambda: sim.latest is not None and sim.model_speed, 20.0)
-        assert sim.wait_for(lambda: sim.speed_pub.get_subscription_count() >= 1, 10.0)
+        assert sim.wait_for(lambda: sim.connected(state=True), 10.0)
         sim.speed_pub.publish(sim.Float64(data=12.0))
         assert sim.run_until(25.0, 60.0), f'starved at {sim.t}'
         sim.wait_for(lambda: False, 0.3)
@@ -324,12 +330,13 @@ def test_simulator_reset_restarts_the_timeline(controller):
     sim = FakeSim('lockstep')
     try:
         assert sim.wait_for(lambda: sim.latest is not None, 20.0), proc.log_text()
+        assert sim.wait_for(sim.connected, 10.0)
         assert sim.run_until(2.0, 30.0)
         sim.t, sim.latest, sim.executed = 0.0, None, []  # reset: time back to 0
         sim.publish_clock()  # the controller sees the time jump back
         assert sim.wait_for(lambda: sim.latest is not None and sim.latest[0] < 0.1, 10.0), \
             proc.log_text()
-        assert sim.wait_for(lambda: sim.speed_pub.get_subscription_count() >= 1, 10.0)
+        assert sim.wait_for(sim.connected, 10.0)
         sim.speed_pub.publish(sim.Float64(data=20.0))
         assert sim.run_until(1.6, 30.0), f'starved at {sim.t}'
         assert sim.active[-1].period == pytest.approx(model.kinematics(20.0)[1])
@@ -368,7 +375,7 @@ def test_the_desired_speed_repeated_neither_hurries_a_ramp_nor_restarts_it(contr
                                  lambda m: changes.append((sim.t, m.data)), 10)
     try:
         assert sim.wait_for(lambda: sim.latest is not None and sim.model_speed, 20.0)
-        assert sim.wait_for(lambda: sim.speed_pub.get_subscription_count() >= 1, 10.0)
+        assert sim.wait_for(sim.connected, 10.0)
         sim.speed_pub.publish(sim.Float64(data=14.0))
 
         def repeat(t):
@@ -392,7 +399,7 @@ def test_ramp_reaches_a_far_speed_in_steps(controller):
     sim = FakeSim('lockstep')
     try:
         assert sim.wait_for(lambda: sim.latest is not None and sim.model_speed, 20.0)
-        assert sim.wait_for(lambda: sim.speed_pub.get_subscription_count() >= 1, 10.0)
+        assert sim.wait_for(sim.connected, 10.0)
         sim.speed_pub.publish(sim.Float64(data=14.0))
         assert sim.run_until(8.0, 60.0), f'starved at {sim.t}'
         sim.wait_for(lambda: False, 0.3)
@@ -413,7 +420,7 @@ def test_a_late_subscriber_gets_every_answer_and_gait_report_not_only_the_last(c
     proc, _ = controller()
     sim = FakeSim('lockstep')
     try:
-        assert sim.wait_for(lambda: sim.speed_pub.get_subscription_count() >= 1, 20.0)
+        assert sim.wait_for(sim.connected, 20.0)
         assert sim.wait_for(lambda: sim.model_speed, 20.0)
         for v in (12.0, 13.0, 14.0):
             sim.speed_pub.publish(sim.Float64(data=v))
@@ -447,7 +454,7 @@ def _hold_after_command(controller, desired_first):
     sim = FakeSim('lockstep')
     try:
         assert sim.wait_for(lambda: sim.latest is not None, 20.0), proc.log_text()
-        assert sim.wait_for(lambda: sim.speed_pub.get_subscription_count() >= 1, 10.0)
+        assert sim.wait_for(lambda: sim.connected(state=True), 10.0)
 
         def state(t):
             clock = sim.publish_clock()
