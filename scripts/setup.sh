@@ -25,10 +25,36 @@ if [ ! -x "$VENV/bin/python" ]; then
   "$PY" -m venv "$VENV" || { say 'venv failed: apt-get install python3-venv'; exit 1; }
 fi
 
+# numba compiles the simulator kernels into its on-disk cache (__pycache__ beside the sources);
+# do it once here, after a core change, rather than in several node processes at once.
+# numba checks only the source file of the function it cached, not the files it inlined from
+# (kernel_physics.py, kernel_layout.py, vecmath.py), so after any core change the whole cache
+# is dropped and rebuilt. The compile (one core, about two minutes) is the longest step, so it
+# starts as soon as the few packages flap_sim.core imports are in (from the same pins, imported
+# from the source tree), and the other packages, the editable installs and cmake's flap_msgs
+# follow on the other core: none of them is needed by the compile or changes what it imports.
+kernels=$(stamp src/flap_sim/flap_sim/core/*.py)
+warm_pid=
 s=$(stamp requirements.lock)
-if [ "$(cat "$VENV/.flap-requirements" 2>/dev/null)" != "$s" ]; then
+need_req=
+[ "$(cat "$VENV/.flap-requirements" 2>/dev/null)" != "$s" ] && need_req=1
+if [ -n "$need_req" ]; then
   say 'installing pinned packages (requirements.lock; about a minute the first time)'
   "$VENV/bin/python" -m pip install -q --disable-pip-version-check --upgrade 'pip>=24'
+fi
+if [ "$(cat "$VENV/.flap-kernels" 2>/dev/null)" != "$kernels" ]; then
+  if [ -n "$need_req" ]; then  # what flap_sim.core (and numba, coverage if present) imports
+    "$VENV/bin/python" -m pip install -q --disable-pip-version-check \
+      $(grep -iE '^(numpy|numba|llvmlite|scipy|pyyaml|coverage)==' requirements.lock)
+  fi
+  say 'compiling the simulator kernels (numba; about two minutes, then cached; log build/warmup.log)'
+  find src/flap_sim/flap_sim/core -name '*.nbi' -delete -o -name '*.nbc' -delete
+  PYTHONPATH="$ROOT/src/flap_sim${PYTHONPATH:+:$PYTHONPATH}" \
+    "$VENV/bin/python" -m flap_sim.core.warmup >build/warmup.log 2>&1 &
+  warm_pid=$!
+  trap '[ -n "$warm_pid" ] && kill "$warm_pid" 2>/dev/null' EXIT
+fi
+if [ -n "$need_req" ]; then
   "$VENV/bin/python" -m pip install -q --disable-pip-version-check -r requirements.lock
   echo "$s" > "$VENV/.flap-requirements"
 fi
@@ -41,22 +67,6 @@ if [ "$(cat "$VENV/.flap-packages" 2>/dev/null)" != "$s" ]; then
     || { tail -n 20 build/pip-editable.log; say "editable install failed"; exit 1; }
   echo "$s" > "$VENV/.flap-packages"
 fi
-# numba compiles the simulator kernels into its on-disk cache (__pycache__ beside the sources);
-# do it once here, after a core change, rather than in several node processes at once.
-# numba checks only the source file of the function it cached, not the files it inlined from
-# (kernel_physics.py, kernel_layout.py, vecmath.py), so after any core change the whole cache
-# is dropped and rebuilt. The compile (one core, about two minutes) runs while cmake builds
-# flap_msgs: neither needs the other.
-kernels=$(stamp src/flap_sim/flap_sim/core/*.py)
-warm_pid=
-if [ "$(cat "$VENV/.flap-kernels" 2>/dev/null)" != "$kernels" ]; then
-  say 'compiling the simulator kernels (numba; about two minutes, then cached; log build/warmup.log)'
-  find src/flap_sim/flap_sim/core -name '*.nbi' -delete -o -name '*.nbc' -delete
-  "$VENV/bin/python" -m flap_sim.core.warmup >build/warmup.log 2>&1 &
-  warm_pid=$!
-  trap '[ -n "$warm_pid" ] && kill "$warm_pid" 2>/dev/null' EXIT
-fi
-
 msgs=src/flap_msgs
 jobs=$(nproc)
 [ -n "$warm_pid" ] && [ "$jobs" -gt 1 ] && jobs=$((jobs - 1))  # a core is compiling the kernels
