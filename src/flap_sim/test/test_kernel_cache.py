@@ -101,3 +101,20 @@ def test_the_warm_up_loads_every_kernel_signature_the_entry_points_use() -> None
     assert entry, 'no kernel ran'
     missing = sorted(set(entry) - set(warm))
     assert not missing, f'compiled at first use, not by the warm-up: {missing}'
+
+
+def test_the_warm_up_from_the_source_tree_caches_what_the_installed_package_loads() -> None:
+    # setup.sh compiles before the editable install, importing flap_sim from src/flap_sim;
+    # numba keys its cache by the source file's path, so both must name the same files
+    import os
+    from pathlib import Path
+
+    import flap_sim.core.lanes
+
+    src = Path(flap_sim.core.lanes.__file__).resolve().parents[2]
+    code = 'import flap_sim.core.lanes as m; print(m.__file__)'
+    env = dict(os.environ, PYTHONPATH=str(src))
+    from_tree = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                               check=True, timeout=120, env=env).stdout.strip()
+    assert Path(from_tree).resolve() == Path(_run(code)).resolve()
+    assert (src / 'flap_sim' / 'core' / 'lanes.py').exists()
