@@ -43,9 +43,10 @@ if [ -n "$need_req" ]; then
   "$VENV/bin/python" -m pip install -q --disable-pip-version-check --upgrade 'pip>=24'
 fi
 if [ "$(cat "$VENV/.flap-kernels" 2>/dev/null)" != "$kernels" ]; then
-  if [ -n "$need_req" ]; then  # what flap_sim.core (and numba, coverage if present) imports
-    "$VENV/bin/python" -m pip install -q --disable-pip-version-check \
-      $(grep -iE '^(numpy|numba|llvmlite|scipy|pyyaml|coverage)==' requirements.lock)
+  # what flap_sim.core imports (and coverage, which numba imports when it is there)
+  pins=$(grep -iE '^(numpy|numba|llvmlite|scipy|pyyaml|coverage)==' requirements.lock || true)
+  if [ -n "$need_req" ] && [ -n "$pins" ]; then
+    "$VENV/bin/python" -m pip install -q --disable-pip-version-check $pins
   fi
   say 'compiling the simulator kernels (numba; about two minutes, then cached; log build/warmup.log)'
   find src/flap_sim/flap_sim/core -name '*.nbi' -delete -o -name '*.nbc' -delete
