@@ -19,9 +19,11 @@ flight) and ``flap fly``'s own node (service clients too) spin on rclpy's Events
 (``run_node(..., events=True)``, ``events_executor``): its wait and dispatch are C++, where the
 SingleThreadedExecutor rebuilds a wait set in Python for every callback; the demo's flight
 stages took 15-30 % less time (docs/benchmarks.md, "The nodes' executors"). The sim node keeps
-the SingleThreadedExecutor: on the Jazzy wheels' EventsExecutor (no guard conditions; no
-coroutine callbacks, which rclpy 7.1.11 added) it answered none of ``flap fly``'s requests
-(tried once, not investigated further).
+the SingleThreadedExecutor: on the Jazzy wheels' EventsExecutor (which has no guard
+conditions) it once answered none of ``flap fly``'s requests; tried again later, a flight and
+the node's own tests (its evaluate action's coroutine callback included) passed on it and its
+CPU in a lockstep flight fell about a tenth, but that first failure is unexplained, so the node
+every flight and evaluation goes through stays on the executor it was tested on.
 ``FLAP_EXECUTOR=single`` puts every node back on the SingleThreadedExecutor, and an rclpy
 without the EventsExecutor (before 7.1.4) falls back to it by itself.
 """
