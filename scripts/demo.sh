@@ -16,7 +16,11 @@ OUT=${FLAP_OUT:-results/$MODE}
 CONFIG=src/flap_optimizer/config/$MODE.yaml
 FLAP=${FLAP:-.venv/bin/flap}  # overridable for tests/test_demo_script.py
 export ROS_AUTOMATIC_DISCOVERY_RANGE=${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
-export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(( (RANDOM % 101) + 1 ))}
+# a domain no running process uses (flap_sim.orchestrator.pick_domains), else a random one
+ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(.venv/bin/python -c \
+  'from flap_sim.orchestrator import pick_domains; print(pick_domains(1)[0])' 2>/dev/null \
+  || echo $(( (RANDOM % 101) + 1 )))}
+export ROS_DOMAIN_ID
 export ROS_LOG_DIR=${ROS_LOG_DIR:-$PWD/build/ros_log}
 export FASTRTPS_DEFAULT_PROFILES_FILE=${FASTRTPS_DEFAULT_PROFILES_FILE:-$PWD/src/flap_sim/config/fastdds_fast_discovery.xml}
 SPEEDS=8,10,11,13,15,20,25

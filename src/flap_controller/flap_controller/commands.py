@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import random
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -41,8 +40,9 @@ EXIT_INTERRUPTED = 130
 
 
 def _domains(n: int) -> list[int]:
-    base = random.SystemRandom().randint(1, 101 - n)
-    return [base + i for i in range(n)]
+    from flap_sim.orchestrator import pick_domains
+
+    return pick_domains(n)
 
 
 def cmd_fly(args: argparse.Namespace) -> int:

@@ -42,15 +42,51 @@ def find_fast_discovery_profile() -> Path | None:
     return prefix if prefix.is_file() else None
 
 
+#: The domains the project picks from at random (ROS_DOMAIN_ID; 0 is ROS's default, left alone).
+DOMAIN_RANGE = (1, 101)
+
+
+def domains_in_use() -> set[int]:
+    """ROS domains that running processes of this machine were started with: ``ROS_DOMAIN_ID``
+    in ``/proc/<pid>/environ`` (those this user may read; a process's start environment, so one
+    that set the variable itself shows it only in its children). Empty where there is no /proc."""
+    used: set[int] = set()
+    for environ in Path('/proc').glob('[0-9]*/environ'):
+        try:
+            data = environ.read_bytes()
+        except OSError:  # gone, or another user's
+            continue
+        for entry in data.split(b'\0'):
+            if entry.startswith(b'ROS_DOMAIN_ID='):
+                with contextlib.suppress(ValueError):
+                    used.add(int(entry[len(b'ROS_DOMAIN_ID='):]))
+    return used
+
+
+def pick_domains(n: int = 1, in_use: set[int] | None = None) -> list[int]:
+    """``n`` consecutive ROS domains in ``DOMAIN_RANGE``, at random among the blocks that no
+    running process uses (``domains_in_use``), so that a test run, a flight or an optimizer
+    started beside another does not share its nodes; any block when none is free."""
+    lo, hi = DOMAIN_RANGE
+    if not 1 <= n <= hi - lo + 1:
+        raise ValueError(f'n={n} outside the allowed range [1, {hi - lo + 1}]')
+    busy = domains_in_use() if in_use is None else in_use
+    bases = list(range(lo, hi - n + 2))
+    free = [b for b in bases if not any(b + i in busy for i in range(n))]
+    base = random.SystemRandom().choice(free or bases)
+    return [base + i for i in range(n)]
+
+
 def ros_environment(domain_id: int | None = None, log_dir: str | os.PathLike[str] | None = None,
                     base: Mapping[str, str] | None = None) -> dict[str, str]:
     """Return an environment for ROS processes: loopback discovery, a domain, fast discovery.
 
-    ``domain_id`` None keeps ``ROS_DOMAIN_ID`` from ``base`` or picks one at random in 1-101.
+    ``domain_id`` None keeps ``ROS_DOMAIN_ID`` from ``base`` or picks a free one
+    (``pick_domains``).
     """
     env = dict(os.environ if base is None else base)
     if domain_id is None:
-        domain_id = int(env.get('ROS_DOMAIN_ID') or random.randint(1, 101))
+        domain_id = int(env.get('ROS_DOMAIN_ID') or pick_domains(1)[0])
     if not 0 <= domain_id <= 101:
         raise ValueError(f'ROS_DOMAIN_ID={domain_id} outside the allowed range [0, 101]')
     env['ROS_DOMAIN_ID'] = str(domain_id)
