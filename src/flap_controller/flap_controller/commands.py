@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING
 
 from flap_controller.core import analysis
 from flap_controller.core.schedule import parse_schedule, parse_speeds
+from flap_sim.orchestrator import pick_domains
 
 if TYPE_CHECKING:
     from flap_controller.core.gait_model import AnyGaitModel
@@ -37,12 +38,6 @@ if TYPE_CHECKING:
 PAPER_SPEEDS = '8,10,11,13,15,20,25'
 #: Exit code of an interrupted ``flap fly`` (128 + SIGINT, as a shell reports Ctrl-C).
 EXIT_INTERRUPTED = 130
-
-
-def _domains(n: int) -> list[int]:
-    from flap_sim.orchestrator import pick_domains
-
-    return pick_domains(n)
 
 
 def cmd_fly(args: argparse.Namespace) -> int:
@@ -83,7 +78,7 @@ def _fly(args: argparse.Namespace) -> int:
         steps = parse_schedule(args.schedule)
         duration = args.duration or steps[-1][0] + 20.0
         spec = FlightSpec(name='schedule', out_dir=out / 'flights' / 'schedule',
-                          schedule=steps, duration_s=duration, domain_id=_domains(1)[0],
+                          schedule=steps, duration_s=duration, domain_id=pick_domains(1)[0],
                           **common)  # type: ignore[arg-type]
         bag = run_flights([spec], 1)[0]
         rc = analyze_schedule(bag, out, args.window, args.band, steps, duration, spec.note)
@@ -95,7 +90,7 @@ def _fly(args: argparse.Namespace) -> int:
     specs = [FlightSpec(name=f'v{v:g}', out_dir=out / 'flights' / f'v{v:g}',
                         schedule=[(0.0, v)], duration_s=duration, domain_id=d,
                         **common)  # type: ignore[arg-type]
-             for v, d in zip(speeds, _domains(len(speeds)), strict=True)]
+             for v, d in zip(speeds, pick_domains(len(speeds)), strict=True)]
     for spec in specs:
         note = steady_gap_note(gait_model, spec.schedule[0][1])
         if note:

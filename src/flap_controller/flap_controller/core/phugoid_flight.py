@@ -40,27 +40,18 @@ from flap_sim.core.simulator import Simulator
 from flap_sim.core.trajectory import quintic_hermite
 
 
-def fly_timeline(sim: Simulator, switcher: KinematicsSwitcher, n: int,
-                 knot_dt_s: float | None = None) -> int:
-    """Advance ``sim`` ``n`` steps on the switcher's joints (start, middle, end of each step).
-
-    ``knot_dt_s``: the joints between knots ``knot_dt_s`` apart come from the sim's quintic
-    Hermite through them (as the sim node flies the controller's chunks); None: sampled at
-    every stage time.
-    """
+def fly_timeline(sim: Simulator, switcher: KinematicsSwitcher, n: int) -> int:
+    """Advance ``sim`` ``n`` steps on the switcher's joints (start, middle, end of each step)."""
     if n <= 0:
         return 0
     dt = sim.protocol.dt_s
-    return sim.step_many_staged(*stage_joints(switcher, sim.t_s + 0.5 * dt * np.arange(2 * n + 1),
-                                              knot_dt_s))
+    return sim.step_many_staged(*switcher.sample(sim.t_s + 0.5 * dt * np.arange(2 * n + 1)))
 
 
-def stage_joints(switcher: KinematicsSwitcher, t: np.ndarray, knot_dt_s: float | None
+def stage_joints(switcher: KinematicsSwitcher, t: np.ndarray, knot_dt_s: float
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The joints at the times ``t``: the switcher's, or (``knot_dt_s``) the sim's quintic
-    Hermite through its knots ``knot_dt_s`` apart."""
-    if knot_dt_s is None:
-        return switcher.sample(t)
+    """The joints at the times ``t`` as the sim node flies a chunk of the switcher's: its
+    quintic Hermite through the knots ``knot_dt_s`` apart."""
     k = np.floor(t / knot_dt_s + 1e-9).astype(np.int64)
     first = int(k[0])
     kq, kqd, kqdd = switcher.sample(np.arange(first, int(k[-1]) + 2) * knot_dt_s)
