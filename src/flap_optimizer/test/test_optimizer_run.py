@@ -82,12 +82,58 @@ def test_bag_has_one_generation_message_per_generation(tiny_run):
 
 
 def test_same_seed_same_results(tiny_run, tmp_path):
+    """Each run alone gives the bits it gives in lockstep with the other (run_together)."""
     out, cfg, _ = tiny_run
-    cfg1 = cfg.with_overrides(runs__experiments=('min_speed',))
-    run_all(cfg1, tmp_path, LocalBackend(1))
-    for name in ('front.csv', 'archive.csv'):
-        assert ((tmp_path / 'min_speed/run0' / name).read_text()
-                == (out / 'min_speed/run0' / name).read_text())
+    for exp in ('max_speed', 'min_speed'):
+        run_all(cfg.with_overrides(runs__experiments=(exp,)), tmp_path / exp, LocalBackend(1))
+        for name in ('front.csv', 'archive.csv', 'hypervolume.csv'):
+            assert ((tmp_path / exp / exp / 'run0' / name).read_text()
+                    == (out / exp / 'run0' / name).read_text()), (exp, name)
+
+
+class _Batches(LocalBackend):
+    """The local backend, noting the size of every batch it is given."""
+
+    def __init__(self) -> None:
+        super().__init__(1)
+        self.sizes: list[int] = []
+
+    def evaluate(self, genes, protocol):  # noqa: ANN001, ANN201
+        self.sizes.append(len(genes))
+        return super().evaluate(genes, protocol)
+
+
+def test_runs_share_one_batch_per_generation(tmp_path):
+    backend = _Batches()
+    run_all(config_from_mapping(TINY), tmp_path, backend)
+    assert backend.sizes == [2 * 12] * 4  # both runs' offspring, each generation
+
+
+class _Killed(Exception):
+    pass
+
+
+def test_resume_after_a_kill_between_the_runs_of_a_generation(tiny_run, tmp_path):
+    """A kill after max_speed's generation 2 is saved and before min_speed's: resumed, the runs
+    go on from different generations in one batch and end as the uninterrupted pair did."""
+    out, cfg, _ = tiny_run
+
+    def kill(record):  # noqa: ANN001, ANN202
+        if record['experiment'] == 'max_speed' and record['generation'] == 2:
+            raise _Killed
+
+    with pytest.raises(_Killed):
+        run_all(cfg, tmp_path, LocalBackend(1), on_generation=kill)
+    done = {exp: len((tmp_path / exp / 'run0' / 'hypervolume.csv').read_text().splitlines()) - 1
+            for exp in ('max_speed', 'min_speed')}
+    assert done == {'max_speed': 2, 'min_speed': 1}
+    backend = _Batches()
+    run_all(cfg, tmp_path, backend, resume=True, bag_writer=write_generation_bag)
+    assert backend.sizes == [2 * 12, 2 * 12, 12]  # max_speed 3 + min_speed 2, 4 + 3, min_speed 4
+    for exp in ('max_speed', 'min_speed'):
+        for name in ('front.csv', 'archive.csv', 'hypervolume.csv'):
+            assert ((tmp_path / exp / 'run0' / name).read_text()
+                    == (out / exp / 'run0' / name).read_text()), (exp, name)
 
 
 def test_hypervolume_2d():

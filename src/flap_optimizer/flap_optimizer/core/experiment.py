@@ -10,7 +10,14 @@ from pathlib import Path
 from flap_optimizer.core.backend import Backend
 from flap_optimizer.core.checkpoint import CHECKPOINT_NAME
 from flap_optimizer.core.config import ExperimentConfig, config_from_mapping, same_results_config
-from flap_optimizer.core.runner import BagWriter, GenerationCallback, Run, RunSummary, run_dir
+from flap_optimizer.core.runner import (
+    BagWriter,
+    GenerationCallback,
+    Run,
+    RunSummary,
+    run_dir,
+    run_together,
+)
 
 LOG = logging.getLogger(__name__)
 SPEC_NAME = 'experiment.json'
@@ -47,22 +54,22 @@ def run_all(config: ExperimentConfig, out_dir: Path, backend: Backend, *, resume
             on_generation: GenerationCallback | None = None,
             should_stop: Callable[[], bool] | None = None,
             bag_writer: BagWriter | None = None) -> list[RunSummary]:
-    """Run (or resume) every run of every experiment of ``config`` in turn."""
+    """Run (or resume) every run of every experiment of ``config``, all in lockstep: one
+    evaluation batch per generation holds every run's offspring (``runner.run_together``)."""
     out_dir = Path(out_dir)
     if not resume:
         write_spec(out_dir, config)
     else:
         check_resumable(config, out_dir)
-    summaries: list[RunSummary] = []
+    runs, again = [], []
     for experiment in config.runs.experiments:
         for k in config.run_indices(experiment):
-            if should_stop is not None and should_stop():
-                return summaries
-            exists = (run_dir(out_dir, experiment, k) / CHECKPOINT_NAME).exists()
-            run = Run(config, experiment, k, out_dir, backend, on_generation=on_generation,
-                      should_stop=should_stop, bag_writer=bag_writer)
-            summaries.append(run.execute(resume=resume and exists))
-    return summaries
+            runs.append(Run(config, experiment, k, out_dir, backend, on_generation=on_generation,
+                            should_stop=should_stop, bag_writer=bag_writer))
+            again.append(resume and (run_dir(out_dir, experiment, k) / CHECKPOINT_NAME).exists())
+    if should_stop is not None and should_stop():
+        return []
+    return run_together(runs, again, backend, should_stop)
 
 
 def check_resumable(config: ExperimentConfig, out_dir: Path) -> None:

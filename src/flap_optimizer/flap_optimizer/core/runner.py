@@ -1,4 +1,5 @@
-"""One NSGA-II run driven by ask/tell: evaluate, archive, checkpoint, report, resume.
+"""NSGA-II runs driven by ask/tell: evaluate, archive, checkpoint, report, resume; the runs of
+one spec advance in lockstep, one evaluation batch per generation (``run_together``).
 
 Output of a run (DIR/<experiment>/run<k>/): run.json, archive.csv, front.csv,
 hypervolume.csv, hypervolume.png, bag/ (rosbag2 bag, written from generations.journal at the
@@ -31,7 +32,7 @@ from flap_optimizer.core.archive import (
     GenerationJournal,
     write_front,
 )
-from flap_optimizer.core.backend import Backend
+from flap_optimizer.core.backend import Backend, Evaluated
 from flap_optimizer.core.checkpoint import CHECKPOINT_NAME, load_checkpoint, save_checkpoint
 from flap_optimizer.core.config import ExperimentConfig, config_from_mapping, same_results_config
 from flap_optimizer.core.families import load_seed_gaits
@@ -150,6 +151,10 @@ class Run:
     # ------------------------------------------------------------------ main loop
     def execute(self, resume: bool = False) -> RunSummary:
         """Run to the configured number of generations (resuming if asked); return a summary."""
+        return run_together([self], [resume], self.backend, self.should_stop)[0]
+
+    def open(self, resume: bool = False) -> None:
+        """Start the run, or load it from its checkpoint; opens its archive and journal."""
         if resume:
             state = self._resumed_state()
         else:
@@ -157,43 +162,43 @@ class Run:
                 raise ValueError(f'{self.dir} already holds a run; use flap resume to continue')
             self.dir.mkdir(parents=True, exist_ok=True)
             state = self._fresh_state()
-        total = self.config.algorithm.generations
-        archive = ArchiveWriter(self.dir / 'archive.csv', state['archive'] if resume else None)
-        journal = GenerationJournal(self.dir / JOURNAL_NAME,
-                                    state['journal'] if resume else None)
+        self.state = state
+        self.archive = ArchiveWriter(self.dir / 'archive.csv',
+                                     state['archive'] if resume else None)
+        self.journal = GenerationJournal(self.dir / JOURNAL_NAME,
+                                         state['journal'] if resume else None)
         if not resume:
             self._write_run_json(state, status='running')
-        label = f'{self.experiment} run{self.run}'
-        progress = Progress(label, total, state['generation'])
+        self.label = f'{self.experiment} run{self.run}'
+        self.progress = Progress(self.label, self.config.algorithm.generations,
+                                 state['generation'])
         if state['generation'] > 0:
-            LOG.info('%s resumed after generation %d/%d', label, state['generation'], total)
-        try:
-            while state['generation'] < total and not state['complete']:
-                if self.should_stop():
-                    LOG.info('%s stopping after generation %d', label, state['generation'])
-                    break
-                self._generation(state, archive, journal, progress)
-            if state['generation'] >= total and not state['complete']:
-                state['complete'] = True
-                save_checkpoint(self.checkpoint_path, state)
-        finally:
-            archive.close()
-            journal.close()
-        if state['complete']:
-            self._finalize(state)
-        return self._summary(state)
+            LOG.info('%s resumed after generation %d/%d', self.label, state['generation'],
+                     self.config.algorithm.generations)
 
-    def _generation(self, state: dict[str, Any], archive: ArchiveWriter,
-                    journal: GenerationJournal, progress: Progress) -> None:
-        algorithm = state['algorithm']
-        timing: Timing = state['timing']
-        generation = state['generation'] + 1
+    @property
+    def finished(self) -> bool:
+        """True once every configured generation is done."""
+        return bool(self.state['complete']
+                    or self.state['generation'] >= self.config.algorithm.generations)
+
+    def ask(self) -> np.ndarray:
+        """The next generation's offspring (N, 8), to be evaluated and passed to ``tell``."""
         t0 = time.perf_counter()
-        pop = algorithm.ask()
-        x = np.asarray(pop.get('X'), dtype=np.float64)
-        t1 = time.perf_counter()
-        evaluated = evaluate_robust(self.backend, x, self.config.protocol,
-                                    self.config.robustness)
+        self._pop = self.state['algorithm'].ask()
+        x = np.asarray(self._pop.get('X'), dtype=np.float64)
+        self.state['timing'].algorithm_s += time.perf_counter() - t0
+        return x
+
+    def tell(self, x: np.ndarray, evaluated: list[Evaluated], evaluation_s: float,
+             batch: int, batch_s: float) -> None:
+        """Rank the evaluated offspring of ``ask``, record, checkpoint and report the generation.
+
+        ``evaluation_s``: this run's share of the evaluation time; ``batch`` gaits were evaluated
+        in ``batch_s`` with it (every run of a lockstep generation), which the progress line's
+        rate shows."""
+        state, algorithm, pop = self.state, self.state['algorithm'], self._pop
+        timing: Timing = state['timing']
         t2 = time.perf_counter()
         results = [e.result for e in evaluated]
         f, g = objectives(self.experiment, results)
@@ -203,22 +208,34 @@ class Run:
         hv = normalized_hypervolume(self.experiment, front_speed, front_power,
                                     self.config.hypervolume)
         t3 = time.perf_counter()
-        state['generation'] = generation
+        state['generation'] += 1
         state['evaluations'] += len(x)
-        state['hv_history'].append((generation, state['evaluations'], hv))
-        archive.append(x, evaluated, generation)
+        state['hv_history'].append((state['generation'], state['evaluations'], hv))
+        self.archive.append(x, evaluated, state['generation'])
         record = self._record(state, algorithm, hv)
-        journal.append(record)
-        state['archive'] = archive.flush()
-        state['journal'] = journal.flush()
-        timing.evaluation_s += t2 - t1
-        timing.algorithm_s += (t1 - t0) + (t3 - t2)
+        self.journal.append(record)
+        state['archive'] = self.archive.flush()
+        state['journal'] = self.journal.flush()
+        timing.evaluation_s += evaluation_s
+        timing.algorithm_s += t3 - t2
         save_checkpoint(self.checkpoint_path, state)
         write_history(self.dir / 'hypervolume.csv', state['hv_history'])
         timing.io_s += time.perf_counter() - t3
-        progress.line(generation, state['evaluations'], len(x), t2 - t1, front_speed, hv)
+        self.progress.line(state['generation'], state['evaluations'], batch, batch_s,
+                           front_speed, hv)
         if self.on_generation is not None:
             self.on_generation(record)
+
+    def close(self) -> RunSummary:
+        """Close the archive and journal; write the outputs of a complete run; its summary."""
+        self.archive.close()
+        self.journal.close()
+        if self.finished and not self.state['complete']:  # the last generation's, then this
+            self.state['complete'] = True
+            save_checkpoint(self.checkpoint_path, self.state)
+        if self.state['complete']:
+            self._finalize(self.state)
+        return self._summary(self.state)
 
     def _record(self, state: dict[str, Any], algorithm: NSGA2, hv: float) -> dict[str, Any]:
         pop = algorithm.pop
@@ -287,3 +304,41 @@ def current_front(algorithm: NSGA2, experiment: str) -> tuple[np.ndarray, np.nda
         x, f = x[keep], f[keep]
     sign = -1.0 if experiment == 'max_speed' else 1.0
     return x, sign * f[:, 0], f[:, 1]
+
+
+def run_together(runs: list[Run], resume: list[bool], backend: Backend,
+                 should_stop: Callable[[], bool] | None = None) -> list[RunSummary]:
+    """Advance ``runs`` (of one config) a generation at a time, all in one evaluation batch.
+
+    Each run asks for its offspring, the backend evaluates all of them at once, and each run
+    is told its own: a gait's result does not depend on its batch, and each run keeps its own
+    random state, so every run's results are those it gives alone. One batch of every run's
+    offspring keeps the batch engine's lanes and the sim instances full where one run's
+    generation leaves them part idle at its end (docs/design.md, "Runs in lockstep").
+    Checkpoints stay per run: a stop or a kill leaves each at its last finished generation.
+    """
+    stop = should_stop or (lambda: False)
+    config = runs[0].config if runs else None
+    opened: list[Run] = []
+    try:
+        for run, again in zip(runs, resume, strict=True):
+            run.open(again)
+            opened.append(run)
+        while config is not None and (active := [r for r in opened if not r.finished]):
+            if stop():
+                for r in active:
+                    LOG.info('%s stopping after generation %d', r.label, r.state['generation'])
+                break
+            xs = [r.ask() for r in active]
+            genes = np.concatenate(xs)
+            t1 = time.perf_counter()
+            evaluated = evaluate_robust(backend, genes, config.protocol, config.robustness)
+            batch_s = time.perf_counter() - t1
+            start = 0
+            for r, x in zip(active, xs, strict=True):
+                share = evaluated[start:start + len(x)]
+                start += len(x)
+                r.tell(x, share, batch_s * len(x) / len(genes), len(genes), batch_s)
+    finally:
+        summaries = [r.close() for r in opened]
+    return summaries
