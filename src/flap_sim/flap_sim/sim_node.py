@@ -87,6 +87,7 @@ class SimNode(SimParameters, SimServices, Node):
         self.genes: np.ndarray | None = None
         self.paused = False
         self.invalid_reported = False
+        self.timer = None  # made once the publishers are
         self._anchor()
         self.pub_clock = self.pub_odom = self.pub_joints = self.pub_state = None
         if cfg.publish_state:
@@ -110,7 +111,6 @@ class SimNode(SimParameters, SimServices, Node):
             goal_callback=self.goal_callback, cancel_callback=self.cancel_callback,
             goal_service_qos_profile=SERVICE_QOS,
             result_service_qos_profile=SERVICE_QOS, cancel_service_qos_profile=SERVICE_QOS)
-        self.timer = None
         self._make_timer()
         self.publish(force=True)
         self.get_logger().info(
@@ -130,6 +130,7 @@ class SimNode(SimParameters, SimServices, Node):
     def _anchor(self) -> None:
         self.anchor_wall = time.perf_counter()
         self.anchor_sim = self.sim.t_s
+        self._wake()
 
     def timer_callback(self) -> None:
         """Advance the flight by as many steps as the timing mode allows now."""
@@ -143,6 +144,7 @@ class SimNode(SimParameters, SimServices, Node):
         cfg = self.config
         if self.paused or self.sim.status == STATUS_INVALID:
             self._anchor()
+            self._sleep()
             return
         if cfg.mode == 'realtime':
             target = self.anchor_sim + cfg.real_time_factor * (time.perf_counter()
@@ -166,6 +168,22 @@ class SimNode(SimParameters, SimServices, Node):
                 self._anchor()
         elif n > 0:  # realtime: steps left undone are caught up next tick (capped above)
             self.advance(n, TICK_WALL_BUDGET_S)
+        else:  # lockstep: no command covers the next step yet
+            self._sleep()
+
+    def _sleep(self) -> None:
+        """Stop ticking until a callback can change what a tick would do (``_wake``).
+
+        A paused, invalid or (lockstep) uncovered flight would otherwise run the executor
+        through an empty tick every millisecond: in a lockstep flight through the nodes most
+        ticks were empty. Realtime keeps its ticks (its anchor follows the wall clock)."""
+        if self.timer is not None and self.config.mode != 'realtime':
+            self.timer.cancel()
+
+    def _wake(self) -> None:
+        """Tick again (after a command, a reset, a pause change or a parameter change)."""
+        if self.timer is not None and self.timer.is_canceled():
+            self.timer.reset()
 
     def steps_to_pause(self) -> int:
         """Steps from now to ``pause_at_s`` (0 when it is off, reached or behind)."""
@@ -259,6 +277,7 @@ class SimNode(SimParameters, SimServices, Node):
             self._reject('joint_command', err)
             return
         self.genes = None
+        self._wake()
 
     def wing_kinematics_callback(self, msg: WingKinematics) -> None:
         """Fly the analytic gait (checked against the design box)."""
@@ -268,6 +287,7 @@ class SimNode(SimParameters, SimServices, Node):
             self._reject('wing_kinematics', err)
             return
         self.genes = genes
+        self._wake()
 
     # --- evaluation action ------------------------------------------------------------------
 
