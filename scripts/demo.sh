@@ -137,16 +137,19 @@ run_stage "$OUT/calibration" "$(stamp "$OUT/analysis/.stamp" "$OUT/analysis/mode
 CALIBRATED=$OUT/calibration/model.yaml
 
 # 4. constant-speed flights through the nodes: the calibrated model, the uncalibrated one (the
-#    paper's method) and the closed loop
+#    paper's method) and the closed loop; three flights at a time (a lockstep flight waits on its
+#    nodes' round trips and keeps about 1.5 of the 2 cores busy: three took 8-12 % less wall
+#    time than two, docs/benchmarks.md "Flights in parallel")
+FLY_JOBS=3
 run_stage "$OUT/fly" "$(stamp "$OUT/calibration/.stamp" <(echo "$SPEEDS"))" \
   "flights at $SPEEDS m/s, calibrated model (sim + controller + recorder nodes)" \
-  $FLAP fly --model "$CALIBRATED" --speeds "$SPEEDS" --jobs 2 --out "$OUT/fly"
+  $FLAP fly --model "$CALIBRATED" --speeds "$SPEEDS" --jobs $FLY_JOBS --out "$OUT/fly"
 run_stage "$OUT/fly_uncalibrated" "$(stamp "$OUT/analysis/.stamp" "$OUT/analysis/model.yaml" <(echo "$SPEEDS"))" \
   "flights at $SPEEDS m/s, uncalibrated model" \
-  $FLAP fly --model "$MODEL" --speeds "$SPEEDS" --jobs 2 --out "$OUT/fly_uncalibrated"
+  $FLAP fly --model "$MODEL" --speeds "$SPEEDS" --jobs $FLY_JOBS --out "$OUT/fly_uncalibrated"
 run_stage "$OUT/fly_closed" "$(stamp "$OUT/calibration/.stamp" <(echo "$SPEEDS closed 60"))" \
   "flights at $SPEEDS m/s, closed loop" \
-  $FLAP fly --model "$CALIBRATED" --speeds "$SPEEDS" --closed-loop --jobs 2 \
+  $FLAP fly --model "$CALIBRATED" --speeds "$SPEEDS" --closed-loop --jobs $FLY_JOBS \
     --out "$OUT/fly_closed"
 
 # 5. in-flight changes, open and closed loop
