@@ -65,7 +65,7 @@ def run_all(config: ExperimentConfig, out_dir: Path, backend: Backend, *, resume
     for experiment in config.runs.experiments:
         for k in config.run_indices(experiment):
             runs.append(Run(config, experiment, k, out_dir, backend, on_generation=on_generation,
-                            should_stop=should_stop, bag_writer=bag_writer))
+                            bag_writer=bag_writer))
             again.append(resume and (run_dir(out_dir, experiment, k) / CHECKPOINT_NAME).exists())
     if should_stop is not None and should_stop():
         return []

@@ -105,11 +105,11 @@ class RunSummary:
 
 
 class Run:
-    """One run of one experiment; ``execute()`` starts it or resumes it from its checkpoint."""
+    """One run of one experiment: ``open`` starts it or resumes it from its checkpoint, then
+    ``ask`` and ``tell`` once a generation, ``close`` at the end (``run_together`` drives it)."""
 
     def __init__(self, config: ExperimentConfig, experiment: str, run: int, out_dir: Path,
                  backend: Backend, *, on_generation: GenerationCallback | None = None,
-                 should_stop: Callable[[], bool] | None = None,
                  bag_writer: BagWriter | None = None) -> None:
         self.config = config
         self.experiment = experiment
@@ -117,7 +117,6 @@ class Run:
         self.dir = run_dir(out_dir, experiment, run)
         self.backend = backend
         self.on_generation = on_generation
-        self.should_stop = should_stop or (lambda: False)
         self.bag_writer = bag_writer
         self.seed = run_seed(config.runs.master_seed, experiment, run)
         self.problem = GaitProblem(experiment)
@@ -149,10 +148,6 @@ class Run:
         return state
 
     # ------------------------------------------------------------------ main loop
-    def execute(self, resume: bool = False) -> RunSummary:
-        """Run to the configured number of generations (resuming if asked); return a summary."""
-        return run_together([self], [resume], self.backend, self.should_stop)[0]
-
     def open(self, resume: bool = False) -> None:
         """Start the run, or load it from its checkpoint; opens its archive and journal."""
         if resume:
