@@ -173,10 +173,11 @@ def assert_executed_continuous(sim, max_rate=40.0):
 
 @pytest.mark.parametrize('mode', ['lockstep', 'fast'])
 def test_streams_and_switches_in_sim_time(controller, mode):
-    # fast mode with the lead `flap fly` gives it (fly.py): the sim runs ahead of real time, so
-    # the default 0.25 s refill lead is 50 ms of wall time at 5x, a scheduling hiccup from
-    # starving; this test checks streaming and switching, not that margin
-    fast = ('horizon_s:=1.0', 'refill_lead_s:=0.75') if mode == 'fast' else ()
+    # fast mode: the sim runs ahead of real time, so the default 0.25 s refill lead is 50 ms of
+    # wall time at 5x, a scheduling hiccup from starving; this test checks streaming and
+    # switching, not that margin, so it gives the stream 1.5 s (300 ms of wall time; with the
+    # 0.75 s of `flap fly`'s flights, 150 ms, a loaded CI host once starved it for 11 steps)
+    fast = ('horizon_s:=2.0', 'refill_lead_s:=1.5') if mode == 'fast' else ()
     proc, model = controller(*fast)
     sim = FakeSim(mode)
     try:
