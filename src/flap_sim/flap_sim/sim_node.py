@@ -87,7 +87,6 @@ class SimNode(SimParameters, SimServices, Node):
         self.genes: np.ndarray | None = None
         self.paused = False
         self.invalid_reported = False
-        self.timer = None  # made once the publishers are
         self._anchor()
         self.pub_clock = self.pub_odom = self.pub_joints = self.pub_state = None
         if cfg.publish_state:
@@ -111,6 +110,7 @@ class SimNode(SimParameters, SimServices, Node):
             goal_callback=self.goal_callback, cancel_callback=self.cancel_callback,
             goal_service_qos_profile=SERVICE_QOS,
             result_service_qos_profile=SERVICE_QOS, cancel_service_qos_profile=SERVICE_QOS)
+        self.timer = None
         self._make_timer()
         self.publish(force=True)
         self.get_logger().info(
@@ -130,7 +130,6 @@ class SimNode(SimParameters, SimServices, Node):
     def _anchor(self) -> None:
         self.anchor_wall = time.perf_counter()
         self.anchor_sim = self.sim.t_s
-        self._wake()
 
     def timer_callback(self) -> None:
         """Advance the flight by as many steps as the timing mode allows now."""
@@ -181,7 +180,8 @@ class SimNode(SimParameters, SimServices, Node):
             self.timer.cancel()
 
     def _wake(self) -> None:
-        """Tick again (after a command, a reset, a pause change or a parameter change)."""
+        """Tick again: called by every callback that can give an idle tick work (a command, a
+        gait, ``reset``, ``pause``, a parameter change)."""
         if self.timer is not None and self.timer.is_canceled():
             self.timer.reset()
 

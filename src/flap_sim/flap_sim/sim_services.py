@@ -94,12 +94,13 @@ class SimParameters:
         if (candidate.mode, candidate.update_rate_hz) != (old.mode, old.update_rate_hz):
             self._make_timer()
         self._anchor()
+        self._wake()
         return SetParametersResult(successful=True)
 
 
 class SimServices:
     """The node's ``reset``, ``pause``, ``step`` and ``disturb`` services (a mixin of
-    ``SimNode``: ``sim``, ``buffer``, ``advance``, ``publish`` come from there)."""
+    ``SimNode``: ``sim``, ``buffer``, ``advance``, ``publish``, ``_wake`` come from there)."""
 
     def reset_callback(self, request: ResetSimulation.Request, response: ResetSimulation.Response
                        ) -> ResetSimulation.Response:
@@ -116,6 +117,7 @@ class SimServices:
         self.buffer.reset(0.0)
         self.invalid_reported = False
         self._anchor()
+        self._wake()
         self.publish(force=True)
         response.success = True
         response.message = f'reset at {speed:g} m/s'
@@ -126,6 +128,7 @@ class SimServices:
         """Pause (true) or resume (false) the flight."""
         self.paused = bool(request.data)
         self._anchor()
+        self._wake()
         response.success = True
         response.message = 'paused' if self.paused else 'running'
         return response

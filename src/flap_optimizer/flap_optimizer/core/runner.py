@@ -181,18 +181,18 @@ class Run:
         """The next generation's offspring (N, 8), to be evaluated and passed to ``tell``."""
         t0 = time.perf_counter()
         self._pop = self.state['algorithm'].ask()
-        x = np.asarray(self._pop.get('X'), dtype=np.float64)
+        self._x = np.asarray(self._pop.get('X'), dtype=np.float64)
         self.state['timing'].algorithm_s += time.perf_counter() - t0
-        return x
+        return self._x
 
-    def tell(self, x: np.ndarray, evaluated: list[Evaluated], evaluation_s: float,
-             batch: int, batch_s: float) -> None:
+    def tell(self, evaluated: list[Evaluated], evaluation_s: float, batch: int,
+             batch_s: float) -> None:
         """Rank the evaluated offspring of ``ask``, record, checkpoint and report the generation.
 
         ``evaluation_s``: this run's share of the evaluation time; ``batch`` gaits were evaluated
         in ``batch_s`` with it (every run of a lockstep generation), which the progress line's
         rate shows."""
-        state, algorithm, pop = self.state, self.state['algorithm'], self._pop
+        state, algorithm, pop, x = self.state, self.state['algorithm'], self._pop, self._x
         timing: Timing = state['timing']
         t2 = time.perf_counter()
         results = [e.result for e in evaluated]
@@ -312,14 +312,16 @@ def run_together(runs: list[Run], resume: list[bool], backend: Backend,
     generation leaves them part idle at its end (docs/design.md, "Runs in lockstep").
     Checkpoints stay per run: a stop or a kill leaves each at its last finished generation.
     """
+    if not runs:
+        return []
     stop = should_stop or (lambda: False)
-    config = runs[0].config if runs else None
+    config = runs[0].config
     opened: list[Run] = []
     try:
         for run, again in zip(runs, resume, strict=True):
             run.open(again)
             opened.append(run)
-        while config is not None and (active := [r for r in opened if not r.finished]):
+        while active := [r for r in opened if not r.finished]:
             if stop():
                 for r in active:
                     LOG.info('%s stopping after generation %d', r.label, r.state['generation'])
@@ -333,7 +335,7 @@ def run_together(runs: list[Run], resume: list[bool], backend: Backend,
             for r, x in zip(active, xs, strict=True):
                 share = evaluated[start:start + len(x)]
                 start += len(x)
-                r.tell(x, share, batch_s * len(x) / len(genes), len(genes), batch_s)
+                r.tell(share, batch_s * len(x) / len(genes), len(genes), batch_s)
     finally:
         summaries = [r.close() for r in opened]
     return summaries
