@@ -202,7 +202,9 @@ class SimNode(SimParameters, SimServices, Node):
         cfg = self.config
         start = time.perf_counter()
         if self.genes is None:  # joints at every RK4 stage time: start, middle, end of a step
-            t = self.sim.t_s + 0.5 * cfg.dt_s * np.arange(2 * n + 1)
+            # on the half-step grid from t = 0, so that a time has the same bits whichever
+            # tick samples it (ticks end where coverage did when they ran)
+            t = (0.5 * cfg.dt_s) * (2 * self.sim.steps + np.arange(2 * n + 1))
             q, qd, qdd = self.buffer.sample(t)
         done = 0
         for k in range(n):

@@ -187,6 +187,44 @@ def test_stream_motion_does_not_depend_on_when_chunks_arrive():
         streamed.prune(now)
 
 
+def test_lockstep_splices_fly_the_same_bits_wherever_the_sim_reads_a_chunk():
+    """A lockstep sim steps on its dt, waits at the end of what it has, and reads each chunk
+    (stamped at a state, its knots rounded to whole nanoseconds) wherever it then is: at the
+    chunk's first knot, or waiting at the last knot of the one before. The joints it samples
+    at its stage times (the node's half-step grid) are the same bits either way: a knot put in
+    at the step's time (a bit off its nanosecond) or sampled through the stop after the last
+    knot gave other last bits, and a lockstep flight through the nodes differed by 1e-14 m."""
+    dt = 0.005
+    grid = np.arange(0, 1001) * dt
+    states = [joint_angles(GENES, t) for t in grid]
+
+    def chunk(k0, now):
+        rows = states[k0:k0 + 101]
+        return parse_command(SYMMETRIC_JOINT_NAMES, float(grid[k0]), np.arange(101) * dt,
+                             [list(r[0]) for r in rows], [list(r[1]) for r in rows],
+                             [list(r[2]) for r in rows], now, LIMITS)
+
+    def fly(read_at):
+        """Stage-time samples of 850 steps; chunk j (knots 50 j .. 50 j + 100) read at step
+        ``read_at(j)``."""
+        buf = TrajectoryBuffer(LIMITS)
+        buf.insert(chunk(0, 0.0), 0.0)
+        due = {read_at(j): 50 * j for j in range(1, 17)}
+        out = []
+        for s in range(850):
+            if s in due:
+                buf.insert(chunk(due[s], s * dt), s * dt)
+            out.append(buf.sample((0.5 * dt) * (2 * s + np.arange(3))))
+            buf.prune((s + 1) * dt)
+        return out
+
+    early = fly(lambda j: 50 * j)  # at the chunk's first knot
+    waiting = fly(lambda j: 50 * j + 50)  # at the end of the chunk before
+    for a, b in zip(early, waiting, strict=True):
+        for x, y in zip(a, b, strict=True):
+            np.testing.assert_array_equal(x, y)
+
+
 def test_splice_keeps_the_current_state_continuous():
     buf = TrajectoryBuffer(LIMITS)
     buf.insert(gait_command(0.0, 2.0, 0.01, 0.0), 0.0)

@@ -36,6 +36,10 @@ from flap_sim.core.joint_command import (
     TrajectoryLimits,
 )
 
+#: A time this close to a knot is sampled as the knot itself (far below a step, above the
+#: last-bit difference between a step's time and the nanosecond its knot was rounded to).
+KNOT_EPS_S = 1e-12
+
 
 def quintic_hermite(t: np.ndarray, t0: np.ndarray, h: np.ndarray, p0: np.ndarray,
                     v0: np.ndarray, a0: np.ndarray, p1: np.ndarray, v1: np.ndarray,
@@ -161,6 +165,15 @@ class TrajectoryBuffer:
         hold = (idx == n - 1) & (t > self._t_stop)
         if hold.any():
             q[hold], qd[hold], qdd[hold] = self._q_stop, 0.0, 0.0
+        # at a knot, the knot: the segment after it (or the stop, after the last knot) gives
+        # its rate and acceleration rounded differently, so a lockstep step ending where the
+        # received commands ended flew other bits than the same step with the next chunk in
+        # (within KNOT_EPS_S: a step's time and a knot's nanosecond may differ in the last bit)
+        for knot in (np.maximum(idx, 0), np.minimum(idx + 1, n - 1)):
+            at = np.abs(t - self._t[knot]) <= KNOT_EPS_S
+            if at.any():
+                i = knot[at]
+                q[at], qd[at], qdd[at] = self._q[i], self._qd[i], self._qdd[i]
         return q, qd, qdd
 
     def insert(self, command: JointCommand, now_s: float) -> None:
@@ -170,6 +183,12 @@ class TrajectoryBuffer:
         """
         times = command.times_s
         t_first = float(times[0])
+        # at a knot, at that knot's time: a step's time and the nanosecond a knot was rounded
+        # to can differ in the last bit, and a knot put in at the step's time changed the next
+        # segment's length, so the joints between, depending on where the sim was
+        near = np.flatnonzero(np.abs(self._t - now_s) <= KNOT_EPS_S)
+        if near.size:
+            now_s = float(self._t[near[0]])
         nxt = int(np.searchsorted(self._t, now_s, side='right'))
         survives = nxt < self._t.size and self._t[nxt] < t_first - TIME_EPS_S
         ahead = times > now_s + TIME_EPS_S
