@@ -12,6 +12,7 @@ controller:
     refill_lead_s: 0.25         # re-send when sim time is this close to the end of coverage
     command_lead_s: 0.05        # earliest effect of a command after the latest sim time
     clock_wait_s: 0.5           # use_sim_time: wall wait for the first /clock before streaming
+    stream_from_states: false   # chunks start only where a flight_state is read (always in phugoid mode)
     six_joints: false           # command left_*/right_* joints instead of the 3 symmetric ones
     closed_loop: false          # PI correction of the model input speed
     kp: 0.0                     # PI proportional gain [0, 10] (slow integral: docs/design.md)

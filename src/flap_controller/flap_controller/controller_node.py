@@ -47,7 +47,12 @@ from flap_controller.core.gait_model_file import load_gait_model
 from flap_controller.core.phugoid import Tolerances
 from flap_controller.core.phugoid_flight import DesignCache, PhugoidRunner, Stages
 from flap_controller.core.speed_plan import SpeedLoop, SpeedPlan
-from flap_controller.core.streaming import StreamPolicy, command_time_s, plan_chunk
+from flap_controller.core.streaming import (
+    StreamPolicy,
+    chunk_grid,
+    command_time_s,
+    plan_chunk,
+)
 from flap_controller.core.switching import KinematicsSwitcher, SwitchState
 from flap_controller.node_params import declare_config
 from flap_msgs.msg import FlightState, WingKinematics
@@ -105,18 +110,22 @@ class ControllerNode(Node):
         self.speed_pub = self.create_publisher(Float64, 'model_speed', LATCHED)
         self.create_subscription(Float64, '/desired_speed', self._on_desired, 10)
         self.create_subscription(ClockMsg, '/clock', self._on_clock, 10)
-        if self.phugoid is not None:
-            self.create_subscription(FlightState, 'flight_state', self._on_flight_state, 200)
-        elif cfg.closed_loop:
-            if cfg.speed_source == 'odom':
-                self.create_subscription(Odometry, 'odom', self._on_odom, 50)
-            else:
-                self.create_subscription(FlightState, 'flight_state', self._on_flight_state, 50)
+        # chunks only where a state is read (a refill, a decision, a command), so what is
+        # streamed is a function of the states read, never of the wall clock
+        self._state_driven = self.phugoid is not None or cfg.stream_from_states
+        # the PI's speed from the states; a state-driven stream's time from them (every state
+        # of a lockstep flight read: the sim is never more than a horizon, 100 states, ahead)
+        self._pi_states = loop is not None and cfg.speed_source == 'flight_state'
+        if self._state_driven or self._pi_states:
+            self.create_subscription(FlightState, 'flight_state', self._on_flight_state,
+                                     200 if self._state_driven else 50)
+        if loop is not None and cfg.speed_source == 'odom':
+            self.create_subscription(Odometry, 'odom', self._on_odom, 50)
         self._dirty = False
-        # phugoid: chunks only where a state is read (a refill, a decision, a command), so
-        # what is streamed is a function of the states read, never of the wall clock
-        self._state_driven = self.phugoid is not None
         self._last_chunk: JointTrajectory | None = None
+        self._in_state = False  # handling a state: chunks asked for are sent at its end
+        self._chunk_due = False
+        self._sent_until_s = -math.inf  # the end of the last chunk published
         self._clock_t: float | None = None  # latest /clock
         self._last_state_wall = -math.inf  # when the last state's callback ended
         # desired speeds held until the state of the latest /clock when they came is read
@@ -145,7 +154,7 @@ class ControllerNode(Node):
     def _on_clock(self, msg: ClockMsg) -> None:
         t = time_to_seconds(msg.clock)
         self._clock_t = t
-        if self.phugoid is not None:  # the loop's own time base: the states it has read
+        if self._state_driven:  # the stream's own time base: the states it has read
             self._on_time(t, advance=self._t_sim is not None and t < self._t_sim - 1e-6)
             return
         self._on_time(t)
@@ -153,9 +162,9 @@ class ControllerNode(Node):
     def _on_time(self, t: float, advance: bool = True) -> None:
         """Take ``t`` as the latest simulation time (a reset when it goes back); refill.
 
-        In ``phugoid`` mode only the ``flight_state`` samples advance it (``/clock`` still
-        signals a reset), so the streamed horizon never runs ahead of the last state the loop
-        has read and a decision reaches the wingbeat its design assumed."""
+        With a state-driven stream only the ``flight_state`` samples advance it (``/clock``
+        still signals a reset), so the streamed horizon never runs ahead of the last state
+        read, and a phugoid decision reaches the wingbeat its design assumed."""
         if not advance:
             return
         if self._t_sim is not None and t < self._t_sim - 1e-6:
@@ -172,6 +181,7 @@ class ControllerNode(Node):
         self.switcher = KinematicsSwitcher(self.switcher.target_genes, cfg.zero_threshold_rad,
                                            cfg.min_hold_s)
         self.policy = StreamPolicy(cfg.refill_lead_s)
+        self._sent_until_s = -math.inf
         self.plan.restart()
         if self.phugoid is not None:
             self.phugoid.reset()
@@ -193,10 +203,10 @@ class ControllerNode(Node):
     def _on_timer(self) -> None:
         t = self.sim_time()
         self._advance(t)
-        self._plan_step(t)
-        if self._state_driven:
+        if self._state_driven:  # the plan's steps too are taken at the states read
             self._keep_alive()
             return
+        self._plan_step(t)
         # re-send every period while simulation time moves (a paused or waiting simulator
         # gets a keep-alive each second instead of a flood of identical chunks)
         since = time.monotonic() - self._last_publish_wall
@@ -225,6 +235,21 @@ class ControllerNode(Node):
         if wait_for_clock and self._t_sim is None and self._use_sim_time and (
                 time.monotonic() - self._started_wall < self.config.clock_wait_s):
             return  # a running simulator publishes /clock soon; a lockstep one waits at t = 0
+        if self._in_state:
+            # one chunk per state read (a refill, a decision and a command can each ask for
+            # one), sent once the state is handled; each chunk asked for covers the same span
+            # and the decisions after it start past it, so the last is the one that counts. A
+            # second chunk with the stamp of the first read as "the last chunk again", which
+            # tells flap fly that every state up to a pause has been read
+            k0, n = chunk_grid(self.sim_time(), self.config.sample_dt_s, self.config.horizon_s)
+            dt = self.config.sample_dt_s
+            self.policy.covered_until_s = k0 * dt + (n - 1) * dt
+            self._chunk_due = True
+            return
+        self._send_chunk()
+
+    def _send_chunk(self) -> None:
+        """Plan the chunk from the latest sim time and publish it (never a non-finite one)."""
         self._dirty = False
         self._last_publish_wall = time.monotonic()
         self._last_publish_t = self.sim_time()
@@ -233,12 +258,17 @@ class ControllerNode(Node):
                                self.config.horizon_s, self.config.six_joints)
         except ValueError as err:  # never publish a non-finite command
             self._warn('nonfinite', f'trajectory not published: {err}')
+            self.policy.covered_until_s = self._sent_until_s
             return
-        # once a /clock was seen the stamp is absolute sim time even when the plan starts at 0
-        self._last_chunk = chunk_to_trajectory(chunk, self.config.joint_names,
-                                               absolute=self._t_sim is not None)
+        # once a /clock was seen the stamp is absolute sim time even when the plan starts at 0;
+        # a state-driven stream on sim time is absolute from the start: its first chunks, sent
+        # before any state is read, plan from t = 0, and a lockstep sim that reads one after
+        # it has started ("now" for a zero stamp) flew the gait again from there
+        absolute = self._t_sim is not None or (self._state_driven and self._use_sim_time)
+        self._last_chunk = chunk_to_trajectory(chunk, self.config.joint_names, absolute)
         self.traj_pub.publish(self._last_chunk)
         self.policy.sent(chunk)
+        self._sent_until_s = self.policy.covered_until_s
 
     # -------------------------------------------------------------- commands
     def _warn(self, key: str, text: str) -> None:
@@ -303,11 +333,33 @@ class ControllerNode(Node):
         if int(msg.status) != FlightState.STATUS_OK:
             return
         t = time_to_seconds(msg.header.stamp)
-        if self.phugoid is None:
+        if self._pi_states:
             self.averager.add(t, float(msg.vx))
+        if not self._state_driven:
             return
         repeated = self._t_sim is not None and abs(t - self._t_sim) < 1e-9
-        self._on_time(t)
+        self._in_state = True
+        try:
+            self._on_time(t)
+            self._plan_step(t)
+            if self.phugoid is not None:
+                self._phugoid_sample(t, msg)
+            while self._pending and t >= self._pending[0][0] - 1e-9:
+                self._take_desired(self._pending.pop(0)[1])
+        finally:
+            self._in_state = False
+        if self._chunk_due:
+            self._chunk_due = False
+            self._send_chunk()
+        if repeated and self._last_chunk is not None:
+            # the sim says so when it pauses (the state of its time again): the last chunk
+            # again tells a driver that every state up to the pause has been read
+            self._resend()
+        self._last_state_wall = time.monotonic()
+
+    def _phugoid_sample(self, t: float, msg: FlightState) -> None:
+        """The phugoid loop's share of a state: its decision, the next stage."""
+        assert self.phugoid is not None
         state = np.array([msg.z, msg.pitch, msg.vx, msg.vz, msg.pitch_rate], dtype=np.float64)
         ramping = self.plan.goal_mps is not None and not self.staged  # (stages: loop on)
         if self.phugoid.on_sample(t, state, self.switcher, ramping,
@@ -321,13 +373,6 @@ class ControllerNode(Node):
                     f'stage done at t={t:.3f} s (wingbeat mean {mean:.3f} m/s): next '
                     f'{target:g} m/s toward {self.plan.desired_mps:g}')
                 self._command(target)
-        while self._pending and t >= self._pending[0][0] - 1e-9:
-            self._take_desired(self._pending.pop(0)[1])
-        if repeated and self._last_chunk is not None:
-            # the sim says so when it pauses (the state of its time again): the last chunk
-            # again tells a driver that every state up to the pause has been read
-            self._resend()
-        self._last_state_wall = time.monotonic()
 
     def _on_odom(self, msg: Odometry) -> None:
         self.averager.add(time_to_seconds(msg.header.stamp), float(msg.twist.twist.linear.x))

@@ -58,20 +58,27 @@ def chunk_to_trajectory(chunk: TrajectoryChunk, joint_names: Sequence[str],
     A zero ``header.stamp`` means "start now" (the JointTrajectory convention). With
     ``absolute`` a chunk that starts at sim time 0 is stamped 1 ns instead, so that it still
     means t = 0 when it reaches a simulator that is already running (a zero stamp arriving at
-    t = 0.05 s would shift the whole gait by 50 ms). Without ``absolute`` (no clock seen yet)
-    the stamp is the plan's start, 0 meaning now.
+    t = 0.05 s would shift the whole gait by 50 ms), and its points after the first 1 ns
+    earlier, so that each knot keeps the nanosecond every other chunk gives it (the sim
+    rounds knot times to whole nanoseconds; a knot 1 ns late interpolated differently, by
+    2.6e-9 rad, depending on which chunk the sim had spliced in). Without ``absolute`` (no
+    clock seen yet) the stamp is the plan's start, 0 meaning now.
     """
     traj = JointTrajectory()
     traj.header.stamp = seconds_to_time(chunk.t0_s)
-    if absolute and traj.header.stamp.sec == 0 and traj.header.stamp.nanosec == 0:
+    shift = absolute and traj.header.stamp.sec == 0 and traj.header.stamp.nanosec == 0
+    if shift:
         traj.header.stamp.nanosec = 1
     traj.joint_names = list(joint_names)
     points = []
     for k in range(chunk.time_from_start_s.size):
+        offset = seconds_to_duration(float(chunk.time_from_start_s[k]))
+        if shift and k > 0:  # 1 ns earlier (a borrowed second when its nanoseconds are 0)
+            ns = offset.sec * 1_000_000_000 + offset.nanosec - 1
+            offset = Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
         points.append(JointTrajectoryPoint(
             positions=chunk.positions[k].tolist(), velocities=chunk.velocities[k].tolist(),
-            accelerations=chunk.accelerations[k].tolist(),
-            time_from_start=seconds_to_duration(float(chunk.time_from_start_s[k]))))
+            accelerations=chunk.accelerations[k].tolist(), time_from_start=offset))
     traj.points = points
     return traj
 

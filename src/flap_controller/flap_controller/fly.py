@@ -193,9 +193,11 @@ class Flight:
         # first desired speed's gait from t = 0, as every evaluation does
         phugoid = spec.closed_loop and 'closed_loop_mode:=phugoid' in spec.controller_params
         first = spec.initial_speed_mps if phugoid else spec.schedule[0][1]
+        # every chunk from a state read, loop or not: the same flight whatever the load
         ctrl_args = ['-p', f'model_path:={spec.model}', '-p',
                      f'initial_speed_mps:={first}', '-p',
-                     f'closed_loop:={str(spec.closed_loop).lower()}', *common]
+                     f'closed_loop:={str(spec.closed_loop).lower()}', '-p',
+                     'stream_from_states:=true', *common]
         if spec.mode == 'fast':
             ctrl_args += ['-p', 'horizon_s:=1.0', '-p', 'refill_lead_s:=0.75']
         self.controller = NodeProcess('controller', [
@@ -208,6 +210,11 @@ class Flight:
         self.chunk_t_s = -1.0  # latest chunk start (the controller's time)
         self.resent_at_s = -1.0  # the sim time when the controller last re-sent its last chunk
         self.dt_s = 0.0  # the sim's step, asked once it is up
+        self.state_dt_s = 0.0  # and the period of its states
+        # a state-driven controller (phugoid mode, or stream_from_states, which flap fly sets
+        # unless told otherwise) answers a pause's state, published again, with its last chunk
+        self.state_driven = phugoid or 'stream_from_states:=false' not in [
+            p.replace(' ', '') for p in spec.controller_params]
         self.pending = list(spec.disturbances)  # not applied yet, in time order
         self.applied: list[tuple[float, str]] = []  # sim time and answer of those applied
 
@@ -298,20 +305,23 @@ class Flight:
         self._call(self.pause_client, SetBool.Request(data=paused),
                    'pause' if paused else 'resume')
 
-    def _sim_step(self) -> float:
-        """The sim's ``dt_s`` (read-only: asked once)."""
+    def _sim_steps(self) -> tuple[float, float]:
+        """The sim's ``dt_s`` and the period of its states (read-only: asked once)."""
         client = self.get_params_client
         try:
             response = until_answered(
-                lambda: client.call_async(GetParameters.Request(names=['dt_s'])),
+                lambda: client.call_async(GetParameters.Request(names=['dt_s',
+                                                                       'state_rate_hz'])),
                 self.spin_until, 'sim get dt_s', timeout_s=START_TIMEOUT_S, attempt_s=5.0,
                 forget=client.remove_pending_request)
         except TimeoutError as err:
             raise RuntimeError(str(err)) from None
-        dt_s = float(response.values[0].double_value) if response.values else 0.0
-        if not dt_s > 0.0:
-            raise RuntimeError(f'sim get dt_s: {response.values!r} is not a step > 0 s')
-        return dt_s
+        values = [float(v.double_value) for v in response.values]
+        if len(values) != 2 or not (values[0] > 0.0 and values[1] > 0.0):
+            raise RuntimeError(f'sim get dt_s, state_rate_hz: {response.values!r} are not a '
+                               f'step > 0 s and a rate > 0 Hz')
+        dt_s, rate_hz = values
+        return dt_s, max(1, round(1.0 / (rate_hz * dt_s))) * dt_s
 
     def _on_grid(self, t_s: float) -> float:
         """The step ``pause_at_s`` = ``t_s`` pauses the sim at (it rounds to the nearest one):
@@ -406,7 +416,7 @@ class Flight:
         self._call(self.reset_client,
                    ResetSimulation.Request(initial_speed=float(self.spec.initial_speed_mps)),
                    'reset')
-        self.dt_s = self._sim_step()
+        self.dt_s, self.state_dt_s = self._sim_steps()
 
     def _start_recorder(self) -> None:
         """The recorder, subscribed to the sim's topics before anything moves."""
@@ -470,6 +480,7 @@ class Flight:
             if stops and self.t_sim_s >= stops[0] - 1e-6:  # paused there: command, go on
                 stops.pop(0)
                 self._disturb_due()
+                self._read_to_pause(steps)
                 self._command_due(steps)
                 if stops:
                     self._pause_at(stops[0])
@@ -482,6 +493,20 @@ class Flight:
             if time.monotonic() > deadline:
                 raise RuntimeError(f'flight {spec.name}: wall timeout at sim time '
                                    f'{self.t_sim_s:.2f} s of {spec.duration_s} s')
+
+    def _read_to_pause(self, steps: list[tuple[float, float]]) -> None:
+        """Before a command at a pause: wait until the controller has read every state up to
+        it (its last chunk again, the answer to the pause's state published again). A command
+        it took before the pause's /clock reached it started the gait change at the end of a
+        shorter stream: a quarter second earlier, once in six flights of one schedule."""
+        t = self.t_sim_s
+        if not (self.state_driven and steps and self._on_grid(steps[0][0]) <= t + 1e-6):
+            return
+        if abs(t / self.state_dt_s - round(t / self.state_dt_s)) > 1e-6:
+            return  # off the states' grid: the pause's state is not published twice
+        if not self.spin_until(lambda: self.resent_at_s >= t - 1e-6, ANSWER_TIMEOUT_S):
+            LOG.warning('flight %s: the controller did not read the states up to the pause at '
+                        '%.3f s within %g s', self.spec.name, t, ANSWER_TIMEOUT_S)
 
     def _command_due(self, steps: list[tuple[float, float]]) -> None:
         """Publish the commands due by now and wait for the controller's answers."""

@@ -361,6 +361,10 @@ def test_chunk_at_time_zero_keeps_its_meaning_on_a_running_sim():
     assert (running.header.stamp.sec, running.header.stamp.nanosec) == (0, 1)
     t0, times, *_ = trajectory_arrays(running)
     assert np.allclose(times, rel, atol=1e-8)  # the knots stay at t = 0, 5, 10 ms
+    # to the nanosecond after the first: a knot 1 ns late interpolates differently
+    ns = [running.header.stamp.nanosec + p.time_from_start.sec * 10**9
+          + p.time_from_start.nanosec for p in running.points]
+    assert ns == [1, 5_000_000, 10_000_000], ns
     later = chunk_to_trajectory(TrajectoryChunk(2.5, rel, *(np.zeros((3, 3)),) * 3), names)
     assert (later.header.stamp.sec, later.header.stamp.nanosec) == (2, 500_000_000)
 
@@ -499,3 +503,34 @@ def test_a_desired_speed_before_the_state_of_its_time_lands_where_it_would_after
     assert t_a == t_b
     assert after >= t_a + 0.5  # after the chunk that the state of T started
     assert before == after
+
+
+def test_a_stream_from_states_starts_its_chunks_at_states_only(controller):
+    """``stream_from_states`` (which ``flap fly`` sets, open loop too): the first chunk, sent
+    before any state, means absolute t = 0 (stamp 1 ns: a zero stamp is "now", and a lockstep
+    sim that read it after starting flew the gait again from there); a /clock ahead of the
+    states read moves nothing; a chunk starts at the state where coverage runs low."""
+    proc, _ = controller('stream_from_states:=true')
+    sim = FakeSim('lockstep')
+    try:
+        assert sim.wait_for(lambda: sim.latest is not None, 20.0), proc.log_text()
+        first = sim.trajs[0][0]
+        assert 0.0 < first < 1e-6, first
+        assert sim.wait_for(lambda: sim.connected(state=True), 10.0)
+        sim.t = 0.2
+        sim.publish_clock()
+        sim.wait_for(lambda: False, 1.5)  # the timer's keep-alive re-sends the t = 0 chunk
+        assert {tr[0] for tr in sim.trajs} == {first}, [tr[0] for tr in sim.trajs]
+        for k in range(1, 31):  # states every 10 ms up to 0.3 s (covered to 0.5 s)
+            sim.t = round(0.01 * k, 6)
+            fs = sim.FlightState()
+            fs.header.stamp = sim.publish_clock().clock
+            fs.vx = 11.0
+            sim.state_pub.publish(fs)
+            sim.wait_for(lambda: False, 0.005)
+        assert sim.wait_for(lambda: any(abs(tr[0] - 0.25) < 1e-9 for tr in sim.trajs), 10.0)
+        sim.wait_for(lambda: False, 0.3)
+        starts = sorted({round(tr[0], 9) for tr in sim.trajs} - {first})
+        assert starts == [0.25], starts  # within refill_lead_s (0.25 s) of the end
+    finally:
+        sim.close()

@@ -1,12 +1,13 @@
-"""A closed-loop (phugoid) lockstep flight through the nodes is the same flight every time, and
-the same as its in-process twin (``core.phugoid_flight.fly_schedule``).
+"""A lockstep flight through the nodes is the same flight every time, and the same as its
+in-process twin (``core.phugoid_flight.fly_schedule``): closed loop (phugoid) and open loop.
 
 Two identical flights run at once (two ROS domains, so each runs beside the other's load and
 the controller reads its states at other wall-clock moments): their recorded states agree
 sample for sample, and with ``fly_schedule``'s. The controller starts a chunk only where it
-reads a state and takes a desired speed at the state of the sim's pause (``controller_node``);
-when its timer extended the stream, the same schedule differed by metres from the first
-command on (docs/sim_node.md)."""
+reads a state and takes a desired speed at the state of the sim's pause (``controller_node``,
+``stream_from_states``, which ``flap fly`` sets); when its timer extended the stream, the same
+schedule differed by metres from the first command on (docs/sim_node.md), open loop as well.
+"""
 
 import logging
 import random
@@ -21,7 +22,7 @@ from flap_controller.fly import FlightSpec, run_flights
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-SCHEDULE = [(0.0, 15.0), (6.0, 11.0)]
+SCHEDULE = [(0.0, 15.0), (3.0, 11.0), (6.0, 15.0), (9.0, 11.0)]  # a command at three pauses
 DURATION_S = 12.0
 
 
@@ -32,15 +33,16 @@ def _states(bag):
     return rows
 
 
-def test_two_runs_of_one_closed_loop_schedule_fly_the_same_states(tmp_path, demo_model, caplog):
+@pytest.mark.parametrize('closed_loop', [True, False], ids=['closed_loop', 'open_loop'])
+def test_two_runs_of_one_schedule_fly_the_same_states(tmp_path, demo_model, caplog, closed_loop):
     caplog.set_level(logging.WARNING, logger='flap_controller.fly')
     model = tmp_path / 'model.yaml'
     save_gait_model(demo_model, model)
     domain = random.SystemRandom().randint(1, 100)
     specs = [FlightSpec(name=f'run{i}', out_dir=tmp_path / f'run{i}', model=model,
-                        schedule=SCHEDULE, duration_s=DURATION_S, closed_loop=True,
+                        schedule=SCHEDULE, duration_s=DURATION_S, closed_loop=closed_loop,
                         domain_id=domain + i, initial_speed_mps=11.0, wall_timeout_s=240.0,
-                        controller_params=['closed_loop_mode:=phugoid'])
+                        controller_params=['closed_loop_mode:=phugoid'] if closed_loop else [])
              for i in range(2)]
     first, second = (_states(bag) for bag in run_flights(specs, 2))
     # the controller told flap fly it had read every state (its last chunk again at the end)
@@ -50,8 +52,9 @@ def test_two_runs_of_one_closed_loop_schedule_fly_the_same_states(tmp_path, demo
     times = sorted(first)
     a = np.array([first[k] for k in times])
     b = np.array([second[k] for k in times])
-    assert np.abs(a - b).max() <= 1e-9, np.abs(a - b).max(axis=0)
-    twin = fly_schedule(demo_model, SCHEDULE, DURATION_S, initial_speed_mps=11.0)
+    assert np.array_equal(a, b), np.abs(a - b).max(axis=0)  # bit for bit
+    twin = fly_schedule(demo_model, SCHEDULE, DURATION_S, initial_speed_mps=11.0,
+                        loop=closed_loop)
     flown = {round(float(t), 6): (z, vx) for t, z, vx in zip(twin.t_s, twin.z_m, twin.vx_mps,
                                                             strict=True)}
     c = np.array([flown[k] for k in times])

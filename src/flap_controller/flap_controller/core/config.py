@@ -66,6 +66,13 @@ class ControllerConfig:
     command_lead_s : float
         A new command takes effect no earlier than this after the latest simulation time, and
         never before the end of the trajectory already sent (so what was sent never changes).
+    stream_from_states : bool
+        Start a chunk only where a ``flight_state`` is read (coverage running low, a command,
+        a ramp step or correction); the timer re-sends the last chunk unchanged. What is
+        streamed then depends on the states read, not on when they were read, so a lockstep
+        flight is the same whatever the load. Always so in ``phugoid`` mode; ``flap fly`` sets
+        it for every flight. False: the wall-clock timer extends the stream (any simulator
+        that publishes ``/clock``).
     clock_wait_s : float
         Under use_sim_time, wait this long (wall) for the first /clock before streaming with
         stamp 0 (a lockstep simulator waits at t = 0 without publishing the clock).
@@ -130,6 +137,7 @@ class ControllerConfig:
     refill_lead_s: float = 0.25
     command_lead_s: float = 0.05
     clock_wait_s: float = 0.5
+    stream_from_states: bool = False
     six_joints: bool = False
     closed_loop: bool = False
     kp: float = 0.0
@@ -151,7 +159,8 @@ class ControllerConfig:
     def __post_init__(self) -> None:
         """Check every field's type and range (ValueError names the field and the range)."""
         _check_kind(self, ('model_path', 'speed_source'), str, 'a string')
-        _check_kind(self, ('six_joints', 'closed_loop'), bool, 'a bool (true or false)')
+        _check_kind(self, ('six_joints', 'closed_loop', 'stream_from_states'), bool,
+                    'a bool (true or false)')
         check_range('initial_speed_mps', self.initial_speed_mps, 0.0, 200.0)
         check_range('zero_threshold_deg', self.zero_threshold_deg, 0.0, 10.0)
         check_range('min_hold_s', self.min_hold_s, 0.0, 1.0, lo_open=True)

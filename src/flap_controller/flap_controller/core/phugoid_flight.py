@@ -37,7 +37,7 @@ from flap_controller.core.streaming import StreamPolicy, chunk_grid, command_tim
 from flap_controller.core.switching import KinematicsSwitcher, SwitchState
 from flap_sim.core.sim_config import SimConfig
 from flap_sim.core.simulator import Simulator
-from flap_sim.core.trajectory import quintic_hermite
+from flap_sim.core.trajectory import KNOT_EPS_S, quintic_hermite
 
 
 def fly_timeline(sim: Simulator, switcher: KinematicsSwitcher, n: int) -> int:
@@ -56,8 +56,11 @@ def stage_joints(switcher: KinematicsSwitcher, t: np.ndarray, knot_dt_s: float
     first = int(k[0])
     kq, kqd, kqdd = switcher.sample(np.arange(first, int(k[-1]) + 2) * knot_dt_s)
     i = k - first
-    return quintic_hermite(t, k * knot_dt_s, np.full(t.size, knot_dt_s), kq[i], kqd[i],
-                           kqdd[i], kq[i + 1], kqd[i + 1], kqdd[i + 1])
+    q, qd, qdd = quintic_hermite(t, k * knot_dt_s, np.full(t.size, knot_dt_s), kq[i], kqd[i],
+                                 kqdd[i], kq[i + 1], kqd[i + 1], kqdd[i + 1])
+    at = np.abs(t - k * knot_dt_s) <= KNOT_EPS_S  # at a knot, the knot (as the sim's buffer)
+    q[at], qd[at], qdd[at] = kq[i[at]], kqd[i[at]], kqdd[i[at]]
+    return q, qd, qdd
 
 
 class NodeStream(StreamPolicy):
@@ -297,10 +300,10 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
     ``model`` is a gait model (``load_gait_model``). Returns the flight's series (one sample a
     step; ``periods`` from the gaits flown, ``desired`` from the schedule).
     ``command_delay_s``: how long after a command (a new desired speed, a ramp step) its gait
-    change may start, and the loop sees every step; None: as the node, at the end of what it
-    has streamed by then (``lead_s`` at least; with the loop the node's state-driven stream,
-    ``NodeStream``, and the loop reads the states at the sim node's ``state_rate_hz``;
-    without it ``horizon_s`` later).
+    change may start, and the loop sees every step; None: as the node (``flap fly`` streams
+    from the states, loop or not), at the end of what its state-driven stream
+    (``NodeStream``) has sent by then, ``lead_s`` at least, with the states read at the sim
+    node's ``state_rate_hz``.
     ``stages``: how the loop reaches a far desired speed (None: ``Stages()``, the node's
     defaults; ``Stages(step_mps=0)``: at once); without the loop a change is one switch (the
     paper's rule), through a piecewise model's edge.
@@ -314,7 +317,7 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
     sim.reset(initial_speed_mps)
     dt = sim.protocol.dt_s
     stream = (NodeStream(horizon_s, refill_lead_s, ControllerConfig.sample_dt_s)
-              if loop and command_delay_s is None else None)
+              if command_delay_s is None else None)
     every = SimConfig(dt_s=dt).state_every_steps if stream is not None else 1
     ahead = _Lookahead(ControllerConfig.sample_dt_s)
 
@@ -341,6 +344,16 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
                     + [(d.t_s, 'disturb', d) for d in disturbances], key=lambda e: e[0])
     runner = PhugoidRunner(cache, max_input_rad)
     runner.new_desired(v0)
+
+    def plan_step(t_s: float) -> None:
+        """What the speed plan asks for at ``t_s`` (a ramp's next step), as the node does:
+        at each state read with its stream, else once a wingbeat."""
+        flying = switcher.state_at(t_s) is SwitchState.FLYING
+        step = plan.tick(t_s, switcher.segments[-1].t_start_s if flying else None,
+                         float(switcher.active_genes(t_s)[1]))
+        if step is not None:
+            command(step.speed_mps, t_s)
+            runner.new_desired(runner.desired_mps or v0)
     rows: list[tuple[float, float, float, float]] = [(0.0, 0.0, 0.0, initial_speed_mps)]
     periods: list[tuple[float, float]] = [(0.0, float(switcher.target_genes[1]))]
     n_total = round(duration_s / dt)
@@ -355,12 +368,8 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
                 command(target, t)
             elif isinstance(value, Disturbance):
                 _disturb(sim, value)
-        flying = switcher.state_at(t) is SwitchState.FLYING
-        step = plan.tick(t, switcher.segments[-1].t_start_s if flying else None,
-                         float(switcher.active_genes(t)[1]))
-        if step is not None:
-            command(step.speed_mps, t)
-            runner.new_desired(runner.desired_mps or v0)
+        if stream is None:
+            plan_step(t)
         period = float(switcher.target_genes[1])
         nxt = (math.floor(t / period + 0.5 * dt / period) + 1) * period
         if events:
@@ -375,10 +384,11 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
             if flown < 1:
                 break
             y = record[i] = sim.state
-            if loop and sim.steps % every == 0:  # a state message, as the node reads them
+            if stream is not None and sim.steps % every == 0:  # a state, as the node reads it
+                stream.on_state(sim.t_s)
+                plan_step(sim.t_s)
+            if loop and sim.steps % every == 0:
                 t_state = sim.t_s
-                if stream is not None:
-                    stream.on_state(t_state)
                 covered = t_state + horizon_s if stream is None else stream.covered_until_s
                 if runner.on_sample(t_state, y[1:], switcher,
                                     plan.goal_mps is not None and not staged,
