@@ -40,7 +40,12 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
-from flap_controller.convert import chunk_to_trajectory, genes_to_msg, time_to_seconds
+from flap_controller.convert import (
+    chunk_to_trajectory,
+    genes_to_msg,
+    seconds_to_time,
+    time_to_seconds,
+)
 from flap_controller.core.closed_loop import SpeedPI, WingbeatAverager
 from flap_controller.core.config import ControllerConfig
 from flap_controller.core.gait_model_file import load_gait_model
@@ -136,7 +141,7 @@ class ControllerNode(Node):
         self._last_publish_t = -math.inf
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(min(cfg.publish_period_s, 0.01), self._on_timer, clock=steady)
-        self.active_pub.publish(genes_to_msg(self.switcher.target_genes))
+        self.active_pub.publish(self._gait_report(self.switcher.target_genes, 0.0))
         self.speed_pub.publish(Float64(data=float(v0)))
         self.get_logger().info(
             f'controller: model {cfg.model_path}, domain [{lo:g}, {hi:g}] m/s, initial '
@@ -198,7 +203,14 @@ class ControllerNode(Node):
             self.get_logger().info(f'switch state {old.value} -> {new.value} at t={t:.3f} s')
         report = self.switcher.pending_report(t)
         if report is not None:
-            self.active_pub.publish(genes_to_msg(report))
+            self.active_pub.publish(self._gait_report(report, self.switcher.reported_since_s))
+
+    def _gait_report(self, genes: np.ndarray, since_s: float) -> WingKinematics:
+        """``active_kinematics``: the gait, stamped with the sim time it is flown from (the
+        analysis places the gait change there, not at the recorder's receipt)."""
+        msg = genes_to_msg(genes)
+        msg.stamp = seconds_to_time(since_s)
+        return msg
 
     def _on_timer(self) -> None:
         t = self.sim_time()

@@ -10,3 +10,5 @@ float64 inner_twist_phase      # p_TWi [fraction of a period], design box [0, 1]
 float64 outer_twist_offset     # r_TWe [rad], design box [-22.5, 22.5 deg]
 float64 outer_twist_amplitude  # a_TWe [rad], design box [0, 45 deg]
 float64 outer_twist_phase      # p_TWe [fraction of a period], design box [0, 1]
+# active_kinematics (controller): the sim time from which this gait is flown; zero elsewhere
+builtin_interfaces/Time stamp

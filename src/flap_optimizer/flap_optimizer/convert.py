@@ -13,6 +13,7 @@ from flap_msgs.msg import EvaluationProtocol as ProtocolMsg
 from flap_msgs.msg import EvaluationResult as ResultMsg
 from flap_msgs.msg import Generation
 from flap_msgs.msg import WingKinematics as WingKinematicsMsg
+from flap_sim.convert import KINEMATICS_FIELDS
 from flap_sim.core.kinematics import GENE_NAMES
 from flap_sim.core.protocol import (
     STATUS_INVALID,
@@ -23,9 +24,11 @@ from flap_sim.core.protocol import (
     EvaluationResult,
 )
 
-#: WingKinematics message field of each gene (same order as GENE_NAMES).
-MSG_FIELDS: tuple[str, ...] = tuple(WingKinematicsMsg.get_fields_and_field_types())
+#: WingKinematics message field of each gene (same order as GENE_NAMES); the message's ninth
+#: field, ``stamp``, is the controller's (when a reported gait is flown from), unused here.
+MSG_FIELDS: tuple[str, ...] = KINEMATICS_FIELDS
 assert len(MSG_FIELDS) == len(GENE_NAMES)
+assert set(MSG_FIELDS) <= set(WingKinematicsMsg.get_fields_and_field_types())
 
 _STATUS_FROM_MSG = {ResultMsg.STATUS_OK: STATUS_OK, ResultMsg.STATUS_NOT_LEVEL: STATUS_NOT_LEVEL,
                     ResultMsg.STATUS_INVALID: STATUS_INVALID}

@@ -89,7 +89,7 @@ def load_flight(path: str | Path) -> FlightSeries:
                 desired.append((t_ns * 1e-9, float(msg.data)))
         elif msgtype == 'flap_msgs/msg/WingKinematics':
             if topic.endswith('active_kinematics') and math.isfinite(msg.period):
-                periods.append((t_ns * 1e-9, float(msg.period)))
+                periods.append((_report_time_s(msg, t_ns), float(msg.period)))
     source = 'flight_state' if rows['flight_state'] else 'odom'
     data = np.array(rows[source], dtype=np.float64).reshape(-1, 4)
     data = data[np.all(np.isfinite(data), axis=1)]
@@ -106,6 +106,17 @@ def load_flight(path: str | Path) -> FlightSeries:
     return FlightSeries(data[:, 0], data[:, 1], data[:, 2], data[:, 3],
                         sorted(desired, key=lambda e: e[0]), sorted(periods, key=lambda e: e[0]),
                         source)
+
+
+def _report_time_s(msg: Any, log_time_ns: int) -> float:
+    """When a gait report's gait began: its stamp (the controller's, in sim time), else, in a
+    bag from before the stamp or from another publisher, when the recorder logged it (that
+    depends on when the recorder read the sim's clock: 3.65 or 3.67 s of settling for one
+    flight)."""
+    stamp = getattr(msg, 'stamp', None)
+    if stamp is not None and (stamp.sec or stamp.nanosec):
+        return _stamp_s(stamp)
+    return log_time_ns * 1e-9
 
 
 @dataclass(frozen=True)

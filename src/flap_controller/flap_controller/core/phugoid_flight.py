@@ -403,7 +403,7 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
         switcher.advance(sim.t_s, keep_s=2.0)
         report = switcher.pending_report(sim.t_s)
         if report is not None and float(report[1]) != periods[-1][1]:
-            periods.append((sim.t_s, float(report[1])))
+            periods.append((switcher.reported_since_s, float(report[1])))
     data = np.array(rows)
     desired_list = [(float(t), float(model.clamp_speed(v)[0]))  # type: ignore[attr-defined]
                     for t, v in schedule]

@@ -188,6 +188,7 @@ class KinematicsSwitcher:
         self.min_hold_s = float(min_hold_s)
         self._segments: list[Segment] = [GaitSegment(t_start_s, _check_genes(genes))]
         self._reported: tuple[float, ...] = self._segments[0].genes  # type: ignore[union-attr]
+        self.reported_since_s = float(t_start_s)  # when the gait last reported began
         self._last_state = SwitchState.FLYING
 
     # ------------------------------------------------------------------ queries
@@ -344,12 +345,14 @@ class KinematicsSwitcher:
     def pending_report(self, t_s: float) -> np.ndarray | None:
         """Genes of the gait flown at ``t_s`` if not reported yet (once per new gait), else None.
 
-        During a hold nothing is reported; the gait is reported once it is actually flown.
+        During a hold nothing is reported; the gait is reported once it is actually flown,
+        from ``reported_since_s`` on.
         """
         seg = self._segments[self.segment_index(t_s)]
         if not isinstance(seg, GaitSegment) or seg.genes == self._reported:
             return None
         self._reported = seg.genes
+        self.reported_since_s = seg.t_start_s
         return np.array(seg.genes)
 
     # ---------------------------------------------------------------- internals
