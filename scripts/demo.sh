@@ -137,10 +137,11 @@ run_stage "$OUT/calibration" "$(stamp "$OUT/analysis/.stamp" "$OUT/analysis/mode
 CALIBRATED=$OUT/calibration/model.yaml
 
 # 4. constant-speed flights through the nodes: the calibrated model, the uncalibrated one (the
-#    paper's method) and the closed loop; three flights at a time (a lockstep flight waits on its
-#    nodes' round trips and keeps about 1.5 of the 2 cores busy: three took 8-12 % less wall
-#    time than two, docs/benchmarks.md "Flights in parallel")
-FLY_JOBS=3
+#    paper's method) and the closed loop; four flights at a time (a lockstep flight waits on its
+#    nodes' round trips: three took 8-12 % less wall time than two, four 15 % less than three,
+#    with the same tables, since a flight no longer depends on the load; docs/benchmarks.md
+#    "Flights in parallel")
+FLY_JOBS=4
 run_stage "$OUT/fly" "$(stamp "$OUT/calibration/.stamp" <(echo "$SPEEDS"))" \
   "flights at $SPEEDS m/s, calibrated model (sim + controller + recorder nodes)" \
   $FLAP fly --model "$CALIBRATED" --speeds "$SPEEDS" --jobs $FLY_JOBS --out "$OUT/fly"
