@@ -84,48 +84,48 @@ def test_a_damaged_bag_file_is_one_line(tmp_path):
     assert '\n' not in msg and str(bag) in msg, msg
 
 
-def test_gait_reports_logged_at_one_time_keep_their_order(tmp_path):
-    """The controller can report the gait it leaves and the new one at one sim time (the
-    recorder logs on the sim clock): the new one is what flies from then on."""
-    ts = make_typestore()
-    kin = 'flap_msgs/msg/WingKinematics'
-    path = tmp_path / 'tie'
-    with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
-        state = writer.add_connection('/flight_state', STATE, typestore=ts)
-        gait = writer.add_connection('/active_kinematics', kin, typestore=ts)
-        for i in range(4):
-            writer.write(state, int(0.5e9) * i, ts.serialize_cdr(_state(ts, 0.5 * i, 11.0), STATE))
-        for t_ns, period in ((0, 0.3), (int(1e9), 0.3), (int(1e9), 0.23)):  # the last two tie
-            writer.write(gait, t_ns, ts.serialize_cdr(_report(ts, period, 0.0), kin))
-    series = load_flight(path)
-    assert series.periods == [(0.0, 0.3), (1.0, 0.3), (1.0, 0.23)]  # (sorted pairs: 0.23 first)
-    assert series.period_at(1.2) == 0.23
+KIN = 'flap_msgs/msg/WingKinematics'
 
 
 def _report(ts, period: float, since_s: float):
     """An ``active_kinematics`` report of a gait flown from ``since_s`` (0: unstamped)."""
     stamp = ts.types['builtin_interfaces/msg/Time'](sec=int(since_s),
                                                      nanosec=int(round((since_s % 1) * 1e9)))
-    return ts.types['flap_msgs/msg/WingKinematics'](
+    return ts.types[KIN](
         dihedral_amplitude=0.2, period=period, inner_twist_offset=0.0, inner_twist_amplitude=0.0,
         inner_twist_phase=0.0, outer_twist_offset=0.0, outer_twist_amplitude=0.0,
         outer_twist_phase=0.0, stamp=stamp)
+
+
+def _gait_bag(path, reports):
+    """Four FlightStates 0.5 s apart, and gait reports ``(log time ns, period, since_s)``."""
+    ts = make_typestore()
+    with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
+        state = writer.add_connection('/flight_state', STATE, typestore=ts)
+        gait = writer.add_connection('/active_kinematics', KIN, typestore=ts)
+        for i in range(4):
+            writer.write(state, int(0.5e9) * i, ts.serialize_cdr(_state(ts, 0.5 * i, 11.0), STATE))
+        for t_ns, period, since_s in reports:
+            writer.write(gait, t_ns, ts.serialize_cdr(_report(ts, period, since_s), KIN))
+    return path
+
+
+def test_gait_reports_logged_at_one_time_keep_their_order(tmp_path):
+    """The controller can report the gait it leaves and the new one at one sim time (the
+    recorder logs on the sim clock): the new one is what flies from then on."""
+    # unstamped (a bag from before the stamp): the log times; the last two tie
+    path = _gait_bag(tmp_path / 'tie', [(0, 0.3, 0.0), (int(1e9), 0.3, 0.0),
+                                        (int(1e9), 0.23, 0.0)])
+    series = load_flight(path)
+    assert series.periods == [(0.0, 0.3), (1.0, 0.3), (1.0, 0.23)]  # (sorted pairs: 0.23 first)
+    assert series.period_at(1.2) == 0.23
 
 
 def test_a_gait_change_is_placed_at_its_stamp_not_where_the_recorder_logged_it(tmp_path):
     """The controller stamps each gait report with the sim time the gait is flown from; the
     recorder logs it on the sim clock as it last read it, which depends on scheduling (one
     flight's settling time came out 3.65 or 3.67 s)."""
-    ts = make_typestore()
-    kin = 'flap_msgs/msg/WingKinematics'
-    path = tmp_path / 'stamped'
-    with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
-        state = writer.add_connection('/flight_state', STATE, typestore=ts)
-        gait = writer.add_connection('/active_kinematics', kin, typestore=ts)
-        for i in range(4):
-            writer.write(state, int(0.5e9) * i, ts.serialize_cdr(_state(ts, 0.5 * i, 11.0), STATE))
-        writer.write(gait, 0, ts.serialize_cdr(_report(ts, 0.3, 0.0), kin))
-        writer.write(gait, int(1.03e9), ts.serialize_cdr(_report(ts, 0.23, 0.985), kin))
+    path = _gait_bag(tmp_path / 'stamped', [(0, 0.3, 0.0), (int(1.03e9), 0.23, 0.985)])
     series = load_flight(path)
     assert [p for _, p in series.periods] == [0.3, 0.23]
     assert series.periods[1][0] == pytest.approx(0.985, abs=1e-12)  # not 1.03
