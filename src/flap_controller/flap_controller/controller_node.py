@@ -54,7 +54,7 @@ from flap_controller.core.phugoid_flight import DesignCache, PhugoidRunner, Stag
 from flap_controller.core.speed_plan import SpeedLoop, SpeedPlan
 from flap_controller.core.streaming import (
     StreamPolicy,
-    chunk_grid,
+    chunk_end_s,
     command_time_s,
     plan_chunk,
 )
@@ -253,9 +253,8 @@ class ControllerNode(Node):
             # and the decisions after it start past it, so the last is the one that counts. A
             # second chunk with the stamp of the first read as "the last chunk again", which
             # tells flap fly that every state up to a pause has been read
-            k0, n = chunk_grid(self.sim_time(), self.config.sample_dt_s, self.config.horizon_s)
-            dt = self.config.sample_dt_s
-            self.policy.covered_until_s = k0 * dt + (n - 1) * dt
+            self.policy.covered_until_s = chunk_end_s(self.sim_time(), self.config.sample_dt_s,
+                                                      self.config.horizon_s)
             self._chunk_due = True
             return
         self._send_chunk()

@@ -33,7 +33,7 @@ from flap_controller.core.analysis import FlightSeries
 from flap_controller.core.config import ControllerConfig, check_range
 from flap_controller.core.phugoid import PhugoidDesign, PhugoidLoop, Tolerances, design_loop
 from flap_controller.core.speed_plan import SpeedPlan
-from flap_controller.core.streaming import StreamPolicy, chunk_grid, command_time_s
+from flap_controller.core.streaming import StreamPolicy, chunk_end_s, command_time_s
 from flap_controller.core.switching import KinematicsSwitcher, SwitchState
 from flap_sim.core.sim_config import SimConfig
 from flap_sim.core.simulator import Simulator
@@ -80,8 +80,7 @@ class NodeStream(StreamPolicy):
 
     def sent_at(self, t_s: float) -> None:
         """A chunk published at the state time ``t_s``."""
-        k0, n = chunk_grid(t_s, self.sample_dt_s, self.horizon_s)
-        self.covered_until_s = k0 * self.sample_dt_s + (n - 1) * self.sample_dt_s
+        self.covered_until_s = chunk_end_s(t_s, self.sample_dt_s, self.horizon_s)
 
     def on_state(self, t_s: float) -> None:
         """The refill the node makes on reading the state at ``t_s``, if it makes one."""
@@ -384,10 +383,11 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
             if flown < 1:
                 break
             y = record[i] = sim.state
-            if stream is not None and sim.steps % every == 0:  # a state, as the node reads it
+            read = sim.steps % every == 0  # a state, as the node reads it
+            if stream is not None and read:
                 stream.on_state(sim.t_s)
                 plan_step(sim.t_s)
-            if loop and sim.steps % every == 0:
+            if loop and read:
                 t_state = sim.t_s
                 covered = t_state + horizon_s if stream is None else stream.covered_until_s
                 if runner.on_sample(t_state, y[1:], switcher,

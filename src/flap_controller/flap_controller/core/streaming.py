@@ -42,6 +42,12 @@ def chunk_grid(t_now_s: float, dt_s: float, horizon_s: float) -> tuple[int, int]
     return math.floor(t_now_s / dt_s + 1e-9), int(math.ceil(horizon_s / dt_s - 1e-9)) + 1
 
 
+def chunk_end_s(t_now_s: float, dt_s: float, horizon_s: float) -> float:
+    """Absolute time of the last knot of a chunk planned from ``t_now_s``."""
+    k0, n = chunk_grid(t_now_s, dt_s, horizon_s)
+    return k0 * dt_s + (n - 1) * dt_s
+
+
 def plan_chunk(switcher: KinematicsSwitcher, t_now_s: float, dt_s: float, horizon_s: float,
                six_joints: bool = False) -> TrajectoryChunk:
     """Sample the timeline from ``t_now_s`` (floored to the grid) over ``horizon_s``.
