@@ -49,7 +49,7 @@ from flap_controller.convert import (
 from flap_controller.core.closed_loop import SpeedPI, WingbeatAverager
 from flap_controller.core.config import ControllerConfig
 from flap_controller.core.gait_model_file import load_gait_model
-from flap_controller.core.phugoid import Tolerances
+from flap_controller.core.phugoid import EnergyShare, InputBounds, Tolerances
 from flap_controller.core.phugoid_flight import DesignCache, PhugoidRunner, Stages
 from flap_controller.core.speed_plan import SpeedLoop, SpeedPlan
 from flap_controller.core.streaming import (
@@ -96,7 +96,9 @@ class ControllerNode(Node):
         if cfg.closed_loop and cfg.closed_loop_mode == 'phugoid':
             self.phugoid = PhugoidRunner(DesignCache(
                 Tolerances(input_rad=cfg.phugoid_input_tolerance_rad), cfg.horizon_s,
-                cfg.command_lead_s), cfg.phugoid_max_input_rad)
+                cfg.command_lead_s),
+                InputBounds(cfg.phugoid_max_amplitude_rad, cfg.phugoid_max_twist_rad),
+                EnergyShare(cfg.phugoid_energy_share, cfg.phugoid_energy_speed_mps))
             self.phugoid.new_desired(v0)
         loop = SpeedLoop(SpeedPI(cfg.kp, cfg.ki, cfg.max_correction_mps, (lo, hi)),
                          self.averager, cfg.closed_loop_wingbeats,

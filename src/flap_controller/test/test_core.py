@@ -31,6 +31,12 @@ def test_config_defaults_and_ranges():
         ControllerConfig(horizon_s=float('nan'))
     with pytest.raises(ValueError, match='speed_source'):
         ControllerConfig(speed_source='gps')
+    for field, bad, text in (('phugoid_max_amplitude_rad', 0.3, r'\[0, 0.2\]'),
+                             ('phugoid_max_twist_rad', -0.01, r'\[0, 0.2\]'),
+                             ('phugoid_energy_share', 1.5, r'\[0, 1\]'),
+                             ('phugoid_energy_speed_mps', 0.0, r'\(0, 100\]')):
+        with pytest.raises(ValueError, match=f'{field}={bad} outside the allowed range {text}'):
+            ControllerConfig(**{field: bad})
     cfg = from_mapping(ControllerConfig, {'kp': 1, 'closed_loop': True})
     assert cfg.kp == 1.0 and isinstance(cfg.kp, float) and cfg.closed_loop is True
     rc = from_mapping(RecorderConfig, {'topics': ['', '/a'], 'output': 'x'})

@@ -9,7 +9,7 @@ import pytest
 from flap_controller.core import analysis
 from flap_controller.core.gait_model import GaitModel, ParameterModel
 from flap_controller.core.gait_model_file import load_gait_model
-from flap_controller.core.phugoid import design_loop
+from flap_controller.core.phugoid import EnergyShare, InputBounds, PhugoidLoop, design_loop
 from flap_controller.core.phugoid_flight import (
     DesignCache,
     Disturbance,
@@ -82,6 +82,42 @@ def test_closed_loop_recovers_from_a_gust_open_loop_does_not(demo_model):
     assert closed[0] < 0.05 * 13.0, results  # back within +-5 % 10 s after the gust
     assert open_[0] > 2.0 * closed[0], results  # the phugoid the loop damps
     assert closed[1] < open_[1], results
+
+
+def test_the_loop_moves_the_amplitude_and_the_twist_each_within_its_own_bound(demo_model):
+    design = DesignCache().get(demo_model.kinematics(13.0), 13.0)
+    assert design is not None
+    far = design.trim + np.array([-40.0, -0.4, -4.0, -3.0, -1.0])  # both inputs saturate
+    for bounds in (InputBounds(0.02, 0.05), InputBounds(0.04, 0.1)):
+        change = PhugoidLoop(design, 0.0, 13.0, bounds).update(far) - np.array(design.genes)
+        assert abs(change[0]) == pytest.approx(bounds.amplitude_rad, abs=1e-12), change
+        assert abs(change[2]) == pytest.approx(bounds.twist_rad, abs=1e-12), change
+        assert change[5] == pytest.approx(change[2], abs=1e-12), change  # both twist offsets
+        assert np.count_nonzero(change) == 3, change
+    for kwargs, text in (({'twist_rad': 0.3}, r'twist_rad=0.3 outside the allowed range \['),
+                         ({'amplitude_rad': math.nan}, 'amplitude_rad=nan')):
+        with pytest.raises(ValueError, match=text):
+            InputBounds(**kwargs)
+    for kwargs, text in (({'share': -0.1}, r'share=-0.1 outside the allowed range \[0, 1\]'),
+                         ({'speed_mps': 0.0}, r'speed_mps=0.0 outside the allowed range \(0, 1')):
+        with pytest.raises(ValueError, match=text):
+            EnergyShare(**kwargs)
+
+
+def test_the_altitude_held_at_speed_gives_a_share_of_the_kinetic_energy(demo_model):
+    """From 11 to 15 m/s the loop holds share (15^2 - 11^2) / 2 g lower than with share 0 (whose
+    own steady offset, about 3 m here, is the loop's: it integrates the speed, not the height)."""
+    settled = {}
+    for share in (0.0, 0.5, 1.0):
+        energy = EnergyShare(share, 11.0)
+        assert energy.height_m(15.0) == pytest.approx(-share * (15.0**2 - 11.0**2) / 19.62)
+        s = fly_schedule(demo_model, [(0.0, 15.0)], 60.0, initial_speed_mps=11.0, energy=energy)
+        assert s.t_s[-1] == pytest.approx(60.0)
+        assert analysis.speed_row(s, 15.0, 5.0).abs_error_pct < 1.0
+        settled[share] = float(np.mean(s.z_m[s.t_s >= 55.0]) - s.z_m[0])
+    for share in (0.5, 1.0):
+        lower = settled[share] - settled[0.0]
+        assert lower == pytest.approx(EnergyShare(share, 11.0).height_m(15.0), abs=0.3), settled
 
 
 def test_a_new_desired_speed_changes_the_gait_only_after_what_the_node_has_streamed(demo_model):

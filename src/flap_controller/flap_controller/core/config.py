@@ -99,11 +99,22 @@ class ControllerConfig:
         of ``core/phugoid.py`` (LQR on the step simulator's wingbeat map around the gait flown;
         it damps the speed-pitch oscillation and holds the altitude of the start by moving the
         dihedral amplitude and the twist offsets at each dihedral zero crossing).
-    phugoid_max_input_rad : float
-        ``phugoid``: bound on each input (dihedral amplitude, twist offsets), [0, 0.2] rad.
-        0.04: with 0.02 the demo model's 20 m/s gait from an 8 m/s start climbed 7.1 m over the
-        memory window (0.6 m with 0.04), and a staged schedule crashed at one command delay
-        (docs/results.md); steady flights never reach either bound.
+    phugoid_max_amplitude_rad : float
+        ``phugoid``: bound on the dihedral amplitude input, [0, 0.2] rad (``phugoid_max_input_rad``
+        until 2026-12-18, when it bounded the twist too). 0.04: with 0.02 the demo model's
+        20 m/s gait from an 8 m/s start climbed 7.1 m over the memory window (0.6 m with 0.04),
+        and a staged schedule crashed at one command delay; 0.1 pushed the 20 m/s gait onto
+        another branch (docs/sim_node.md); steady flights never reach it.
+    phugoid_max_twist_rad : float
+        ``phugoid``: bound on the input of both twist offsets, [0, 0.2] rad. 0.1: slowing from
+        20 to 11 m/s the stage gaits meet the wing with 40-60 % more lift than they fly with,
+        which only the twist takes away (docs/sim_node.md, "Height for speed").
+    phugoid_energy_share : float
+        ``phugoid``: the altitude held at speed v is the start's plus this share of
+        (V^2 - v^2) / 2 g, V = ``phugoid_energy_speed_mps``: a speed change trades height for
+        speed instead of the loop fighting the exchange. [0, 1]; 0 holds the start's altitude.
+    phugoid_energy_speed_mps : float
+        ``phugoid``: the speed V at which the start's altitude itself is held, (0, 100] m/s.
     phugoid_input_tolerance_rad : float
         ``phugoid``: Bryson's-rule size of the inputs in the LQR weights, (0, 0.2] rad (the
         speed, altitude and attitude sizes are ``core.phugoid.Tolerances``).
@@ -149,7 +160,10 @@ class ControllerConfig:
     ramp_step_mps: float = 0.0
     ramp_dwell_s: float = 2.0
     closed_loop_mode: str = 'speed_pi'
-    phugoid_max_input_rad: float = 0.04
+    phugoid_max_amplitude_rad: float = 0.04
+    phugoid_max_twist_rad: float = 0.1
+    phugoid_energy_share: float = 0.5
+    phugoid_energy_speed_mps: float = 15.0
     phugoid_input_tolerance_rad: float = 0.01
     phugoid_stage_mps: float = 3.0
     phugoid_stage_tolerance: float = 0.1
@@ -184,7 +198,11 @@ class ControllerConfig:
         if self.horizon_s < 2 * self.sample_dt_s:
             raise ValueError(f'horizon_s={self.horizon_s} must be >= 2 * sample_dt_s')
         check_choice('closed_loop_mode', self.closed_loop_mode, CLOSED_LOOP_MODES)
-        check_float('phugoid_max_input_rad', self.phugoid_max_input_rad, 0.0, 0.2)
+        check_float('phugoid_max_amplitude_rad', self.phugoid_max_amplitude_rad, 0.0, 0.2)
+        check_float('phugoid_max_twist_rad', self.phugoid_max_twist_rad, 0.0, 0.2)
+        check_float('phugoid_energy_share', self.phugoid_energy_share, 0.0, 1.0)
+        check_float('phugoid_energy_speed_mps', self.phugoid_energy_speed_mps, 0.0, 100.0,
+                    open_lo=True)
         check_float('phugoid_input_tolerance_rad', self.phugoid_input_tolerance_rad, 0.0, 0.2,
                     open_lo=True)
         if self.speed_source not in ('flight_state', 'odom'):

@@ -18,7 +18,10 @@ flown ``delay`` beats later (``w_k = u_{k-delay}``: the controller never changes
 streamed already). The state is augmented with the integral of the speed error and the past
 decisions, and the gains are the discrete LQR of that system (``scipy.linalg``), weights by
 Bryson's rule: each state's deviation divided by its tolerable size (``Tolerances``). Altitude
-enters as ``z - z_ref``, so the loop holds the altitude it started from.
+enters as ``z - z_ref``: the altitude the loop started from, lowered at speed by a share of the
+kinetic energy (``EnergyShare``), so that a speed change trades height for speed as far as the
+energy asks instead of the loop fighting the exchange (the speed/height weighting of a
+total-energy autopilot).
 
 ROS-free: ``design_loop`` builds a ``PhugoidDesign`` for one gait; ``PhugoidLoop`` turns strobe
 samples into gene commands. ``core/phugoid_flight.py`` flies it in-process for tuning and tests.
@@ -32,7 +35,9 @@ from functools import lru_cache
 
 import numpy as np
 
+from flap_controller.core.config import ControllerConfig
 from flap_sim.core.aircraft import Aircraft
+from flap_sim.core.checks import check_float
 from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER
 from flap_sim.core.protocol import EvaluationProtocol
 from flap_sim.core.simulator import Simulator
@@ -63,6 +68,55 @@ class Tolerances:
     vz_mps: float = 1.0
     pitch_rate_radps: float = 1.0
     input_rad: float = 0.01
+
+
+@dataclass(frozen=True)
+class InputBounds:
+    """Bounds on the loop's inputs, rad: the dihedral amplitude and both twist offsets.
+
+    The twist may move further: slowing from 20 to 11 m/s the stage gaits meet the wing with
+    40-60 % more lift than they fly with, which only a lower twist offset takes away, while an
+    amplitude bound of 0.1 rad pushed the 20 m/s gait onto another branch (docs/sim_node.md).
+    """
+
+    amplitude_rad: float = ControllerConfig.phugoid_max_amplitude_rad
+    twist_rad: float = ControllerConfig.phugoid_max_twist_rad
+
+    def __post_init__(self) -> None:
+        """Refuse a bound outside [0, 0.2] rad, naming it."""
+        check_float('amplitude_rad', self.amplitude_rad, 0.0, 0.2)
+        check_float('twist_rad', self.twist_rad, 0.0, 0.2)
+
+    def clip(self, u: np.ndarray) -> np.ndarray:
+        """``u = [amplitude, twist]`` within the bounds."""
+        return np.clip(u, [-self.amplitude_rad, -self.twist_rad],
+                       [self.amplitude_rad, self.twist_rad])
+
+
+@dataclass(frozen=True)
+class EnergyShare:
+    """The altitude the loop holds at a speed: the start's, plus ``share`` of the height that
+    the kinetic energy from ``speed_mps`` to that speed is worth, ``share (V^2 - v^2) / 2 g``
+    (lower when faster than ``speed_mps``). 0 holds the start altitude at every speed; 1 holds
+    the total energy."""
+
+    share: float = ControllerConfig.phugoid_energy_share
+    speed_mps: float = ControllerConfig.phugoid_energy_speed_mps
+
+    def __post_init__(self) -> None:
+        """Refuse a share outside [0, 1] or a speed outside (0, 100] m/s, naming it."""
+        check_float('share', self.share, 0.0, 1.0)
+        check_float('speed_mps', self.speed_mps, 0.0, 100.0, open_lo=True)
+
+    def height_m(self, speed_mps: float) -> float:
+        """The altitude held at ``speed_mps`` above the start's (m)."""
+        return self.share * (self.speed_mps ** 2 - float(speed_mps) ** 2) / (
+            2.0 * Aircraft().gravity_mps2)
+
+
+#: The controller's defaults (``ControllerConfig.phugoid_*``).
+DEFAULT_BOUNDS = InputBounds()
+DEFAULT_ENERGY = EnergyShare()
 
 
 @dataclass(frozen=True)
@@ -268,12 +322,12 @@ class PhugoidLoop:
     """Strobe samples in, gene commands out, for one design (one gait)."""
 
     def __init__(self, design: PhugoidDesign, z_ref_m: float, desired_mps: float,
-                 max_input_rad: float = 0.1) -> None:
+                 bounds: InputBounds = DEFAULT_BOUNDS) -> None:
         self.design = design
         self.z_ref_m = float(z_ref_m)
         # aim the strobe speed at the desired mean speed (the orbit's own mean is its bias)
         self.vx_ref = float(design.trim[2] + desired_mps - design.trim_speed_mps)
-        self.max_input_rad = float(max_input_rad)
+        self.bounds = bounds
         self.integral = 0.0
         self.past = np.zeros(2 * (design.delay + 1))
 
@@ -288,8 +342,8 @@ class PhugoidLoop:
         dx[2] = s[2] - self.vx_ref
         xi = np.concatenate([dx, [self.integral], self.past])
         u = -d.gain @ xi
-        u = np.clip(u, -self.max_input_rad, self.max_input_rad)
-        limit = 5.0 * self.max_input_rad / max(abs(float(d.gain[0, 5])), 1e-9)
+        u = self.bounds.clip(u)
+        limit = 5.0 * self.bounds.amplitude_rad / max(abs(float(d.gain[0, 5])), 1e-9)
         self.integral = float(np.clip(self.integral + d.period_s * dx[2], -limit, limit))
         self.past = np.concatenate([u, self.past[:-2]])
         return apply_inputs(d.genes, u)

@@ -31,7 +31,16 @@ import numpy as np
 
 from flap_controller.core.analysis import FlightSeries
 from flap_controller.core.config import ControllerConfig, check_range
-from flap_controller.core.phugoid import PhugoidDesign, PhugoidLoop, Tolerances, design_loop
+from flap_controller.core.phugoid import (
+    DEFAULT_BOUNDS,
+    DEFAULT_ENERGY,
+    EnergyShare,
+    InputBounds,
+    PhugoidDesign,
+    PhugoidLoop,
+    Tolerances,
+    design_loop,
+)
 from flap_controller.core.speed_plan import SpeedPlan
 from flap_controller.core.streaming import StreamPolicy, chunk_end_s, command_time_s
 from flap_controller.core.switching import KinematicsSwitcher, SwitchState
@@ -189,14 +198,15 @@ class PhugoidRunner:
     (what was streamed is never changed). The loop runs only while the last gait of the
     timeline is flown (and, with ``ramping``, not during a ramp); a new desired speed (or
     stage) starts a new loop (new design, integral zero). The altitude held is the first one
-    measured after ``reset``. ``stage_done`` says when a stage of ``Stages`` has been flown.
+    measured after ``reset`` plus ``energy``'s height at the desired speed (or stage).
+    ``stage_done`` says when a stage of ``Stages`` has been flown.
     """
 
-    def __init__(self, cache: DesignCache,
-                 max_input_rad: float = ControllerConfig.phugoid_max_input_rad,
-                 blend_fraction: float = 0.5) -> None:
+    def __init__(self, cache: DesignCache, bounds: InputBounds = DEFAULT_BOUNDS,
+                 energy: EnergyShare = DEFAULT_ENERGY, blend_fraction: float = 0.5) -> None:
         self.cache = cache
-        self.max_input_rad = float(max_input_rad)
+        self.bounds = bounds
+        self.energy = energy
         self.blend_fraction = float(blend_fraction)
         self.reset()
 
@@ -274,7 +284,8 @@ class PhugoidRunner:
             design = self.cache.get(switcher.target_genes, self.desired_mps)
             if design is None:
                 return False
-            self.loop = PhugoidLoop(design, self.z_ref, self.desired_mps, self.max_input_rad)
+            z_ref = self.z_ref + self.energy.height_m(self.desired_mps)
+            self.loop = PhugoidLoop(design, z_ref, self.desired_mps, self.bounds)
             self.loop_since_s = t_k
         w = (t_k - prev[0]) / (t_s - prev[0])
         strobe = (1.0 - w) * prev[1] + w * x
@@ -287,7 +298,7 @@ class PhugoidRunner:
 def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duration_s: float,
                  initial_speed_mps: float = 11.0, loop: bool = True,
                  disturbances: Sequence[Disturbance] = (), cache: DesignCache | None = None,
-                 max_input_rad: float = ControllerConfig.phugoid_max_input_rad,
+                 bounds: InputBounds = DEFAULT_BOUNDS, energy: EnergyShare = DEFAULT_ENERGY,
                  zero_threshold_rad: float = math.radians(2.0),
                  min_hold_s: float = 0.05, ramp_dwell_s: float = 2.0,
                  lead_s: float = 0.05, horizon_s: float = 0.5,
@@ -305,7 +316,8 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
     node's ``state_rate_hz``.
     ``stages``: how the loop reaches a far desired speed (None: ``Stages()``, the node's
     defaults; ``Stages(step_mps=0)``: at once); without the loop a change is one switch (the
-    paper's rule), through a piecewise model's edge.
+    paper's rule), through a piecewise model's edge. ``bounds`` and ``energy``: the loop's
+    input bounds and altitude reference (the node's ``phugoid_max_*`` and ``phugoid_energy_*``).
     """
     delay_s = horizon_s if command_delay_s is None else float(command_delay_s)
     if not (math.isfinite(delay_s) and lead_s <= delay_s <= 10.0):
@@ -341,7 +353,7 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
                      math.inf if staged else ramp_dwell_s, None)
     events = sorted([(float(t), 'speed', v) for t, v in schedule[0 if loop else 1:]]
                     + [(d.t_s, 'disturb', d) for d in disturbances], key=lambda e: e[0])
-    runner = PhugoidRunner(cache, max_input_rad)
+    runner = PhugoidRunner(cache, bounds, energy)
     runner.new_desired(v0)
 
     def plan_step(t_s: float) -> None:
