@@ -239,3 +239,24 @@ def test_stages_fly_the_demo_schedule_through_the_far_changes_at_every_command_d
     # the hazard the stages remove: the jump meets the guard at some delay (0.4 s on
     # 2026-12-17, 27.2 s in)
     assert min(ends[0.0, d] for d in delays) < 44.0, ends
+
+
+#: ``make demo``'s calibrated model of 2026-12-18 (four pieces, 7.8-28.0 m/s), frozen.
+DEMO_MODEL_1218 = Path(__file__).parent / 'data' / 'demo_calibrated_model_1218.yaml'
+
+
+@pytest.mark.slow
+def test_the_demo_schedule_meets_its_targets_with_the_node_defaults():
+    """Issue 14's targets on ``make demo``'s schedule, flown by the node's twin with the
+    controller's defaults: each step settled within 10 s, within 3 % over its last 5 s, residual
+    peak-to-peak at most 1 m/s, the whole flight within 10 m of the start altitude (before the
+    energy share and the twist bound: 10.5 s and 11.3 m)."""
+    model = load_gait_model(DEMO_MODEL_1218)
+    schedule = [(0.0, 11.0), (20.0, 15.0), (40.0, 8.0), (60.0, 20.0), (80.0, 11.0)]
+    s = fly_schedule(model, schedule, 100.0)
+    assert s.t_s[-1] == pytest.approx(100.0)
+    rows = analysis.step_rows(s, 5.0, steps=schedule, t_end_s=100.0)
+    for r in rows[1:]:
+        assert r.settling_time_s <= 10.0, r
+        assert r.last_error_pct <= 3.0 and r.residual_ptp_mps <= 1.0, r
+    assert rows[0].max_altitude_excursion_m <= 10.0, rows[0]
