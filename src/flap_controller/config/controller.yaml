@@ -25,11 +25,11 @@ controller:
     ramp_dwell_s: 2.0           # flying time of each intermediate gait [0, 60] s
     closed_loop_mode: speed_pi  # speed_pi (PI on the model speed) | phugoid (wingbeat LQR loop)
     phugoid_max_amplitude_rad: 0.04  # phugoid: bound on the dihedral amplitude change [0, 0.2] rad
-    phugoid_max_twist_rad: 0.1   # phugoid: bound on the twist offsets' change [0, 0.2] rad
-    phugoid_energy_share: 0.5   # phugoid: altitude held = start + share (V^2 - v^2) / 2g [0, 1]
-    phugoid_energy_speed_mps: 15.0  # phugoid: V, the speed that holds the start altitude (0, 100] m/s
+    phugoid_max_twist_rad: 0.15  # phugoid: bound on the twist offsets' change [0, 0.2] rad
+    phugoid_energy_share: 0.7   # phugoid: altitude held = start + share (V^2 - v^2) / 2g [0, 1]
+    phugoid_energy_speed_mps: 17.0  # phugoid: V, the speed that holds the start altitude (0, 100] m/s
     phugoid_input_tolerance_rad: 0.01  # phugoid: Bryson size of the inputs (0, 0.2] rad
-    phugoid_stage_mps: 3.0      # phugoid: reach a far speed through stages this far apart (0: at once) [0, 50]
-    phugoid_stage_tolerance: 0.1  # phugoid: next stage once a wingbeat's mean speed is this close (fraction) [0, 1]
-    phugoid_stage_max_s: 3.0    # phugoid: ... or after this long on the stage [0, 60] s
+    phugoid_stage_mps: 3.75     # phugoid: reach a far speed through stages this far apart (0: at once) [0, 50]
+    phugoid_stage_tolerance: 0.15 # phugoid: next stage once a wingbeat's mean speed is this close (fraction) [0, 1]
+    phugoid_stage_max_s: 2.0    # phugoid: ... or after this long on the stage [0, 60] s
     warn_throttle_s: 2.0        # repeated bad-input warnings at most this often

@@ -10,6 +10,7 @@ import pytest
 
 from flap_controller.core import analysis
 from flap_controller.core.bagio import read_messages
+from flap_controller.core.config import ControllerConfig
 from flap_controller.core.gait_model_file import save_gait_model
 from flap_controller.fly import FlightSpec, run_flights
 
@@ -43,8 +44,11 @@ def test_a_far_speed_is_reached_through_stages_through_the_nodes(tmp_path, demo_
         assert series.t_s[-1] == pytest.approx(DURATION_S, abs=0.01), spec.name
         assert analysis.speed_row(series, 11.0, 3.0).abs_error_pct < 3.0, spec.name
     # (the first, latched 11 m/s answer can be replaced before the recorder has joined)
-    assert commanded['staged'][-4:] == [14.0, 15.0, 12.0, 11.0], commanded
+    step = ControllerConfig().phugoid_stage_mps  # the node's default stage (3.75 m/s)
+    up, down = 11.0 + step, 15.0 - step  # one stage each way: 11 -> up -> 15 -> down -> 11
+    assert 11.0 < down < up < 15.0 < 11.0 + 2 * step, step
+    assert commanded['staged'][-4:] == [up, 15.0, down, 11.0], commanded
     assert commanded['jump'][-2:] == [15.0, 11.0] and len(commanded['jump']) <= 3, commanded
-    gait = {v: round(float(demo_model.kinematics(v)[1]), 4) for v in (11.0, 12.0, 14.0, 15.0)}
-    assert periods['staged'] == [gait[v] for v in (11.0, 14.0, 15.0, 12.0, 11.0)], periods
+    gait = {v: round(float(demo_model.kinematics(v)[1]), 4) for v in (11.0, down, up, 15.0)}
+    assert periods['staged'] == [gait[v] for v in (11.0, up, 15.0, down, 11.0)], periods
     assert periods['jump'] == [gait[11.0], gait[15.0], gait[11.0]], periods

@@ -48,8 +48,12 @@ def test_closed_loop_holds_speed_from_another_start_better_than_open_loop(tmp_pa
     opened = open_loop(demo_model, [13.0], [9.0], EvaluationProtocol(duration_s=30.0,
                                                                    window_s=6.0))[0]
     assert closed.sim_time_s == pytest.approx(30.0) and closed.note == ''
-    assert closed.abs_error_pct < 3.0
-    assert abs(closed.altitude_change_m) < abs(opened.altitude_change_m)
+    # issue 14's targets from another start: within 3 % and 5 m over the window; the open loop
+    # misses the speed (3.6 % on 2026-12-18). The altitude is no longer compared with the open
+    # loop's (0.88 against 0.64 m then): the loop's altitude reference moves with the speed
+    # (docs/sim_node.md, "Height for speed") and is still being reached in this short window.
+    assert closed.abs_error_pct < 3.0 < opened.abs_error_pct, (closed, opened)
+    assert abs(closed.altitude_change_m) < 5.0, closed
 
 
 def test_command_writes_tables_and_refuses_bad_speeds(tmp_path, capsys, demo_model):

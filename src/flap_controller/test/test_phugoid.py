@@ -246,12 +246,14 @@ DEMO_MODEL_1218 = Path(__file__).parent / 'data' / 'demo_calibrated_model_1218.y
 
 
 @pytest.mark.slow
-def test_the_demo_schedule_meets_its_targets_with_the_node_defaults():
+@pytest.mark.parametrize('path', [DEMO_MODEL_1218, DEMO_MODEL], ids=['demo-1218', 'demo-1217'])
+def test_the_demo_schedule_meets_its_targets_with_the_node_defaults(path):
     """Issue 14's targets on ``make demo``'s schedule, flown by the node's twin with the
-    controller's defaults: each step settled within 10 s, within 3 % over its last 5 s, residual
-    peak-to-peak at most 1 m/s, the whole flight within 10 m of the start altitude (before the
-    energy share and the twist bound: 10.5 s and 11.3 m)."""
-    model = load_gait_model(DEMO_MODEL_1218)
+    controller's defaults, on the demo's calibrated models of 2026-12-18 and 2026-12-17: each step
+    settled within 10 s, within 3 % over its last 5 s, residual peak-to-peak at most 1 m/s, the
+    whole flight within 10 m of the start altitude (with the one 0.04 rad bound, the start's
+    altitude and stages of 3 m/s: 10.5 s and 11.3 m, 11.8 s and 12.9 m)."""
+    model = load_gait_model(path)
     schedule = [(0.0, 11.0), (20.0, 15.0), (40.0, 8.0), (60.0, 20.0), (80.0, 11.0)]
     s = fly_schedule(model, schedule, 100.0)
     assert s.t_s[-1] == pytest.approx(100.0)

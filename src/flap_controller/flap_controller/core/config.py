@@ -106,15 +106,19 @@ class ControllerConfig:
         and a staged schedule crashed at one command delay; 0.1 pushed the 20 m/s gait onto
         another branch (docs/sim_node.md); steady flights never reach it.
     phugoid_max_twist_rad : float
-        ``phugoid``: bound on the input of both twist offsets, [0, 0.2] rad. 0.1: slowing from
+        ``phugoid``: bound on the input of both twist offsets, [0, 0.2] rad. 0.15: slowing from
         20 to 11 m/s the stage gaits meet the wing with 40-60 % more lift than they fly with,
-        which only the twist takes away (docs/sim_node.md, "Height for speed").
+        which only the twist takes away. This, the energy share and the three stage settings
+        below were chosen together by a search on two demo models (docs/sim_node.md, "Height
+        for speed").
     phugoid_energy_share : float
         ``phugoid``: the altitude held at speed v is the start's plus this share of
         (V^2 - v^2) / 2 g, V = ``phugoid_energy_speed_mps``: a speed change trades height for
         speed instead of the loop fighting the exchange. [0, 1]; 0 holds the start's altitude.
     phugoid_energy_speed_mps : float
-        ``phugoid``: the speed V at which the start's altitude itself is held, (0, 100] m/s.
+        ``phugoid``: the speed V at which the start's altitude itself is held, (0, 100] m/s
+        (17: about the energy middle of 8 and 25 m/s, sqrt((8^2 + 25^2) / 2) = 18.6, and of the
+        demo's schedule, 15.2).
     phugoid_input_tolerance_rad : float
         ``phugoid``: Bryson's-rule size of the inputs in the LQR weights, (0, 0.2] rad (the
         speed, altitude and attitude sizes are ``core.phugoid.Tolerances``).
@@ -161,13 +165,13 @@ class ControllerConfig:
     ramp_dwell_s: float = 2.0
     closed_loop_mode: str = 'speed_pi'
     phugoid_max_amplitude_rad: float = 0.04
-    phugoid_max_twist_rad: float = 0.1
-    phugoid_energy_share: float = 0.5
-    phugoid_energy_speed_mps: float = 15.0
+    phugoid_max_twist_rad: float = 0.15
+    phugoid_energy_share: float = 0.7
+    phugoid_energy_speed_mps: float = 17.0
     phugoid_input_tolerance_rad: float = 0.01
-    phugoid_stage_mps: float = 3.0
-    phugoid_stage_tolerance: float = 0.1
-    phugoid_stage_max_s: float = 3.0
+    phugoid_stage_mps: float = 3.75
+    phugoid_stage_tolerance: float = 0.15
+    phugoid_stage_max_s: float = 2.0
     warn_throttle_s: float = 2.0
 
     def __post_init__(self) -> None:
