@@ -117,8 +117,8 @@ class ControllerConfig:
         speed instead of the loop fighting the exchange. [0, 1]; 0 holds the start's altitude.
     phugoid_energy_speed_mps : float
         ``phugoid``: the speed V at which the start's altitude itself is held, (0, 100] m/s
-        (17: about the energy middle of 8 and 25 m/s, sqrt((8^2 + 25^2) / 2) = 18.6, and of the
-        demo's schedule, 15.2).
+        (17, from the search; it lies between the energy middles of the demo's schedule,
+        sqrt((8^2 + 20^2) / 2) = 15.2 m/s, and of 8-25 m/s, 18.6 m/s).
     phugoid_input_tolerance_rad : float
         ``phugoid``: Bryson's-rule size of the inputs in the LQR weights, (0, 0.2] rad (the
         speed, altitude and attitude sizes are ``core.phugoid.Tolerances``).

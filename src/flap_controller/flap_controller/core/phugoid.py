@@ -49,6 +49,8 @@ INPUT_GENES = ((0,), (2, 5))
 #: Finite-difference steps of the state and of the inputs.
 STATE_EPS = np.array([0.1, 0.01, 0.1, 0.1, 0.01])
 INPUT_EPS = 0.01
+#: The gravity of the aircraft the loops are designed on (``design_loop``'s default one).
+GRAVITY_MPS2 = Aircraft().gravity_mps2
 #: Flight time before the Newton iterations on the periodic orbit, s.
 SETTLE_S = 40.0
 #: Halvings of a Newton step tried before the iterations stop, and the largest step (its
@@ -110,8 +112,7 @@ class EnergyShare:
 
     def height_m(self, speed_mps: float) -> float:
         """The altitude held at ``speed_mps`` above the start's (m)."""
-        return self.share * (self.speed_mps ** 2 - float(speed_mps) ** 2) / (
-            2.0 * Aircraft().gravity_mps2)
+        return self.share * (self.speed_mps ** 2 - float(speed_mps) ** 2) / (2.0 * GRAVITY_MPS2)
 
 
 #: The controller's defaults (``ControllerConfig.phugoid_*``).
