@@ -5,9 +5,11 @@ import math
 import numpy as np
 import pytest
 
+from flap_sim.commands import parse_gait
 from flap_sim.core import vecmath
 from flap_sim.core.batch import MIN_LANE_POPULATION, evaluate_batch
 from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER, GENE_NAMES
+from flap_sim.core.lanes import LANES, SLICE_STEPS
 from flap_sim.core.protocol import STATUSES, EvaluationProtocol
 from flap_sim.core.reference import evaluate_reference
 
@@ -168,6 +170,26 @@ def test_lane_kernel_independent_of_threads_and_order():
             y.speed_mps, y.power_w, y.status, y.reason)
         assert (x.speed_mps, x.power_w, x.status, x.reason) == (
             z.speed_mps, z.power_w, z.status, z.reason)
+
+
+def test_a_parked_individual_resumes_with_the_values_it_left():
+    """More individuals than lanes, flights of several slices: lanes are shared round robin
+    (``lanes.SLICE_STEPS``), each flight parked and resumed many times, and every individual
+    gives the bits it gives alone in a batch of its own (nothing parked)."""
+    protocol = EvaluationProtocol(duration_s=6.0, window_s=2.0)
+    assert protocol.duration_s / protocol.dt_s > 5 * SLICE_STEPS
+    rng = np.random.default_rng(15)
+    flying = np.repeat(parse_gait([])[None, :], 2 * LANES + 5, axis=0)
+    flying[:, 1] = rng.uniform(0.5, 0.7, len(flying))
+    genes = np.concatenate([flying, _random(9, 16)])[rng.permutation(len(flying) + 9)]
+    fields = ('speed_mps', 'power_w', 'net_power_w', 'violation', 'status', 'reason',
+              'sim_time_s', 'altitude_change_m')
+    for precision in ('mixed', 'float64'):
+        batch = evaluate_batch(genes, protocol, threads=1, precision=precision)
+        assert sum(r.sim_time_s == protocol.duration_s for r in batch) > LANES  # some wait
+        for g, r in zip(genes, batch, strict=True):
+            alone = evaluate_batch(g[None, :], protocol, threads=1, precision=precision)[0]
+            assert [getattr(r, f) for f in fields] == [getattr(alone, f) for f in fields]
 
 
 def test_determinism_and_thread_independence():

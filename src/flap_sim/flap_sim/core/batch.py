@@ -1,7 +1,8 @@
 """Fast batch engine: the reference model compiled with numba, SIMD over the population.
 
 ``evaluate_batch`` runs the population-lane kernel (``lanes.py``): LANES individuals per worker
-advanced together in SIMD, workers in parallel threads, lanes refilled as individuals finish.
+advanced together in SIMD, workers in parallel threads, lanes refilled as individuals finish
+and shared round robin while individuals wait.
 Trajectories (``record_every`` > 0), populations under ``MIN_LANE_POPULATION`` (idle lanes would
 cost as much as busy ones) and ``kernel='scalar'`` run the scalar kernel (``scalar_kernel.py``:
 libm transcendentals, one individual per thread). Both give the reference's results to ~1e-12

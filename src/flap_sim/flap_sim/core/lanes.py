@@ -15,9 +15,17 @@ which LLVM vectorizes. libm's atan2/exp/sin/cos would stop it, so ``vecmath`` re
 (about one ulp from libm: batch and reference still agree to ~1e-12, far inside the 1e-9 gate).
 Lanes have their own step counter: a lane whose individual finishes (guard trip or end of the
 protocol) is refilled at once from a queue the workers share, so early failures cost nothing
-extra and the workers finish together.
-Every lane computes exactly what it would compute alone, so results do not depend on the lane,
-the worker or the thread count.
+extra.
+The lanes of all workers are shared round robin (``SLICE_STEPS``): while individuals wait, a lane
+parks its individual after a slice of steps (its genes, state and kinematics, ``_park``) at the
+queue's tail and takes the one at its head. A step of a worker costs the same however few of its
+lanes are busy, so first come, first flown left a batch's tail to few lanes of one worker (96
+gaits of which 42 fly the whole protocol fill two workers' 32 lanes twice, one worker's 16 three
+times: 1.5x on two threads); shared, every individual advances at the same pace and the long
+flights end together.
+Every lane computes exactly what it would compute alone, and a parked individual resumes with
+the very values it left, so results do not depend on the lane, the slice, the worker or the
+thread count.
 """
 
 from __future__ import annotations
@@ -149,6 +157,16 @@ R_KC = R_KB + K_SIZE
 R_KN = R_KC + K_SIZE
 R_F = R_KN + K_SIZE  # stage scratch: f_x, f_z, m_y, wing C_L, m g_x, m g_z, m_y(g) (7)
 N_ROWS = R_F + 7
+# what a step carries to the next: genes and state (rows R_G..R_Y + 6) and the kinematics at the
+# lane's time (R_KA); every other row is rewritten before it is read
+N_PARK = R_Y + 6 + K_SIZE
+
+#: Steps a lane flies an individual before it lets a waiting one in (1 s of flight at 5 ms).
+SLICE_STEPS = 200
+
+# the shared queue's control words (int64): ticket lock, head, tail, individuals waiting
+Q_TICKET, Q_SERVING, Q_HEAD, Q_TAIL, Q_WAITING = 0, 1, 2, 3, 4
+Q_SIZE = 5
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
@@ -519,13 +537,72 @@ def _load(W, rec, ln, ind, genes, theta0, speed0, n_steps_arr, k_ws_arr):  # noq
         rec[ln, RAW_X_WS], rec[ln, RAW_Z_WS], rec[ln, RAW_WS_REACHED] = 0.0, 0.0, 1.0
 
 
-@numba.njit(cache=True, error_model='numpy')
-def _run_worker(idx, queue, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, guards, cst, st_s,  # noqa: ANN001, ANN202, E501
-                st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel, raw, cos_it, sin_it, single):
-    """Fly individuals of ``idx`` through LANES lanes, refilling lanes as individuals finish.
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _lock(ctl):  # noqa: ANN001, ANN202
+    """Take the queue's ticket lock (fair; every word read through an atomic)."""
+    ticket: int = fetch_add(ctl[Q_TICKET:], 1)  # type: ignore[call-arg]
+    while fetch_add(ctl[Q_SERVING:], 0) != ticket:  # type: ignore[call-arg]
+        pass
 
-    Every worker takes its next individual from the shared counter ``queue[0]`` (an atomic
-    fetch-and-add), so the workers finish together whatever the mix of short and long flights.
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _unlock(ctl):  # noqa: ANN001, ANN202
+    fetch_add(ctl[Q_SERVING:], 1)  # type: ignore[call-arg]
+
+
+@numba.njit(cache=True, error_model='numpy')
+def _next(ring, ctl, back):  # noqa: ANN001, ANN202
+    """The individual at the queue's head (-1 if none waits); ``back`` >= 0 joins the tail in
+    the same turn of the lock (the individual a lane parks)."""
+    if fetch_add(ctl[Q_WAITING:], 0) == 0:  # type: ignore[call-arg]
+        return -1  # nothing waits, and nothing joins except in exchange for a head
+    n = ring.size
+    _lock(ctl)
+    nxt = -1
+    if ctl[Q_HEAD] < ctl[Q_TAIL]:
+        nxt = ring[ctl[Q_HEAD] % n]
+        ctl[Q_HEAD] += 1
+        if back >= 0:
+            ring[ctl[Q_TAIL] % n] = back
+            ctl[Q_TAIL] += 1
+        else:
+            fetch_add(ctl[Q_WAITING:], -1)  # type: ignore[call-arg]
+    _unlock(ctl)
+    return nxt
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _park(W, rec, ln, ind, steps, park, park_steps, raw):  # noqa: ANN001, ANN202
+    """Keep what lane ``ln``'s individual ``ind`` carries to its next step: W rows, its record
+    (in ``raw``, where it ends anyway) and its step count."""
+    for m in range(R_Y + 6):
+        park[ind, m] = W[m * L + ln]
+    for m in range(K_SIZE):
+        park[ind, R_Y + 6 + m] = W[(R_KA + m) * L + ln]
+    for m in range(RAW_SIZE):
+        raw[ind, m] = rec[ln, m]
+    park_steps[ind] = steps[ln]
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _resume(W, rec, ln, ind, steps, park, park_steps, raw):  # noqa: ANN001, ANN202
+    """Put parked individual ``ind`` back into lane ``ln`` exactly as ``_park`` kept it."""
+    for m in range(R_Y + 6):
+        W[m * L + ln] = park[ind, m]
+    for m in range(K_SIZE):
+        W[(R_KA + m) * L + ln] = park[ind, R_Y + 6 + m]
+    for m in range(RAW_SIZE):
+        rec[ln, m] = raw[ind, m]
+    steps[ln] = park_steps[ind]
+
+
+@numba.njit(cache=True, error_model='numpy')
+def _run_worker(ring, ctl, park, park_steps, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt,  # noqa: ANN001, ANN202, E501
+                guards, cst, st_s, st_w, st_panel, n_in, pt_s, pt_xi, pt_m, pt_panel, raw, cos_it,
+                sin_it, single):
+    """Fly the individuals of the shared queue ``ring`` (control words ``ctl``) through LANES
+    lanes, refilling lanes as individuals finish and, while others wait, parking each after
+    ``SLICE_STEPS`` steps in ``park``/``park_steps`` (steps -1: not started yet) for the next.
     """
     W = np.zeros(N_ROWS * L)
     S = np.zeros((8, L), dtype=np.float32)
@@ -534,16 +611,17 @@ def _run_worker(idx, queue, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, gu
     rec = np.zeros((L, RAW_SIZE))
     lane_ind = np.full(L, -1, dtype=np.int64)
     steps = np.zeros(L, dtype=np.int64)
+    sliced = np.zeros(L, dtype=np.int64)  # steps since the lane took its individual
     fresh = np.zeros(L, dtype=np.bool_)
     for ln in range(L):  # idle lanes fly a harmless gait that is never recorded
         W[(R_G + 1) * L + ln] = 0.5
         W[(R_Y + 2) * L + ln], W[(R_Y + 3) * L + ln] = theta0, speed0
     live = 0
     for ln in range(L):
-        nxt: int = fetch_add(queue, 1)  # type: ignore[call-arg]
-        if nxt < idx.size:
-            _load(W, rec, ln, idx[nxt], genes, theta0, speed0, n_steps_arr, k_ws_arr)
-            lane_ind[ln] = idx[nxt]
+        nxt: int = _next(ring, ctl, -1)
+        if nxt >= 0:
+            _load(W, rec, ln, nxt, genes, theta0, speed0, n_steps_arr, k_ws_arr)
+            lane_ind[ln] = nxt
             live += 1
     _kin(W, R_KA, cst, mom)
     half = 0.5 * dt
@@ -607,19 +685,33 @@ def _run_worker(idx, queue, genes, theta0, speed0, n_steps_arr, k_ws_arr, dt, gu
                     r[RAW_DEV_WINDOW] = max(r[RAW_DEV_WINDOW], abs(z - r[RAW_Z_WS]))
                 steps[ln] = k + 1
                 done = k + 1 >= n_steps_arr[ind]
+            nxt = -1
             if done:
                 for m in range(RAW_SIZE):
                     raw[ind, m] = r[m]
                 lane_ind[ln] = -1
                 live -= 1
-                nxt = fetch_add(queue, 1)  # type: ignore[call-arg]
-                if nxt < idx.size:
-                    _load(W, rec, ln, idx[nxt], genes, theta0, speed0, n_steps_arr, k_ws_arr)
-                    lane_ind[ln] = idx[nxt]
+                nxt = _next(ring, ctl, -1)
+            else:
+                sliced[ln] += 1
+                if sliced[ln] >= SLICE_STEPS:
+                    sliced[ln] = 0
+                    if fetch_add(ctl[Q_WAITING:], 0) > 0:  # type: ignore[call-arg]
+                        _park(W, rec, ln, ind, steps, park, park_steps, raw)
+                        nxt = _next(ring, ctl, ind)
+                        if nxt >= 0:
+                            live -= 1
+            if nxt >= 0:
+                lane_ind[ln] = nxt
+                sliced[ln] = 0
+                live += 1
+                if park_steps[nxt] < 0:
+                    _load(W, rec, ln, nxt, genes, theta0, speed0, n_steps_arr, k_ws_arr)
                     steps[ln] = 0
-                    live += 1
                     fresh[ln] = True
                     refill = True
+                else:
+                    _resume(W, rec, ln, nxt, steps, park, park_steps, raw)
         if refill:  # kinematics at t = 0 for the new lanes only (scratch set, then copied)
             for ln in range(L):
                 W[R_T * L + ln] = 0.0
@@ -640,13 +732,17 @@ def fly_lanes(order, n_workers, genes, theta0_rad, speed0_mps, n_steps, window_s
 
     Arguments after ``guards`` are ``kernel_layout.model_arrays`` and the tail incidence's
     cosine and sine; ``raw`` (N, RAW_SIZE) receives the records; ``float32_strips`` selects
-    the mixed precision. The workers share one queue (``_run_worker``). Runs without the GIL
-    (``nogil``): the sim node's executor thread keeps serving while a batch runs on its worker
-    thread.
+    the mixed precision. The workers share one queue and park store (``_run_worker``). Runs
+    without the GIL (``nogil``): the sim node's executor thread keeps serving while a batch runs
+    on its worker thread.
     """
-    queue = np.zeros(1, dtype=np.int64)
+    ring = order.copy()
+    ctl = np.zeros(Q_SIZE, dtype=np.int64)
+    ctl[Q_TAIL] = ctl[Q_WAITING] = order.size
+    park = np.empty((genes.shape[0], N_PARK))
+    park_steps = np.full(genes.shape[0], -1, dtype=np.int64)
     for _ in numba.prange(n_workers):
-        _run_worker(order, queue, genes, theta0_rad, speed0_mps, n_steps, window_start_step, dt_s,
-                    guards, constants, strip_span_m, strip_width_m, strip_panel, n_inner_strips,
-                    point_span_m, point_offset_m, point_mass_kg, point_panel, raw,
-                    cos_tail_incidence, sin_tail_incidence, float32_strips)
+        _run_worker(ring, ctl, park, park_steps, genes, theta0_rad, speed0_mps, n_steps,
+                    window_start_step, dt_s, guards, constants, strip_span_m, strip_width_m,
+                    strip_panel, n_inner_strips, point_span_m, point_offset_m, point_mass_kg,
+                    point_panel, raw, cos_tail_incidence, sin_tail_incidence, float32_strips)
