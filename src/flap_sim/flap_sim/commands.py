@@ -114,12 +114,33 @@ def _throughput(genes: np.ndarray, protocol: EvaluationProtocol, cores: int, ker
     walls = []
     sim_s = 0.0
     for _ in range(max(1, repeats)):
-        start = time.perf_counter()
-        results = evaluate_batch(genes, protocol, threads=cores, kernel=kernel,
-                                 precision=precision)
-        walls.append(time.perf_counter() - start)
-        sim_s = sum(r.sim_time_s for r in results)
+        wall, sim_s = _timed(genes, protocol, cores, kernel, precision)
+        walls.append(wall)
     return min(walls), sim_s, walls
+
+
+def _timed(genes: np.ndarray, protocol: EvaluationProtocol, cores: int, kernel: str,
+           precision: str | None) -> tuple[float, float]:
+    """(wall s, simulated s) of one evaluation of ``genes``."""
+    start = time.perf_counter()
+    results = evaluate_batch(genes, protocol, threads=cores, kernel=kernel, precision=precision)
+    return time.perf_counter() - start, sum(r.sim_time_s for r in results)
+
+
+def _interleaved(genes: np.ndarray, default: EvaluationProtocol, previous: EvaluationProtocol,
+                 cores: int, repeats: int) -> tuple[list[float], list[float], float, float]:
+    """Wall times of the default and the previous configuration, timed in turn (default,
+    previous, default, ...) so that a slow spell of a shared host weighs on both alike; and
+    the simulated seconds of each."""
+    walls: list[float] = []
+    prev_walls: list[float] = []
+    sim_s = prev_sim_s = 0.0
+    for _ in range(max(1, repeats)):
+        wall, sim_s = _timed(genes, default, cores, 'lanes', None)
+        walls.append(wall)
+        wall, prev_sim_s = _timed(genes, previous, cores, 'lanes', PREVIOUS_PRECISION)
+        prev_walls.append(wall)
+    return walls, prev_walls, sim_s, prev_sim_s
 
 
 #: The configuration before the convergence study (issue 12): 1 ms steps, all float64.
@@ -154,6 +175,8 @@ def _bench(args: argparse.Namespace) -> int:
         raise ValueError(f'cores={cores} outside the allowed range [1, {default_threads()}]')
     if args.population < 1:
         raise ValueError(f'population={args.population} outside the allowed range [1, 100000]')
+    if not 1 <= args.repeats <= 1000:
+        raise ValueError(f'repeats={args.repeats} outside the allowed range [1, 1000]')
     protocol = EvaluationProtocol()
     previous = replace(protocol, dt_s=PREVIOUS_DT_S)
     rng = np.random.default_rng(0)
@@ -167,9 +190,10 @@ def _bench(args: argparse.Namespace) -> int:
                    precision=PREVIOUS_PRECISION)
     evaluate_batch(genes[:1], tiny, threads=1, kernel='scalar')
     compile_s = time.perf_counter() - start
-    batch_s, sim_s, walls = _throughput(genes, protocol, cores, 'lanes', args.repeats)
-    prev_s, prev_sim_s, prev_walls = _throughput(genes, previous, cores, 'lanes', args.repeats,
-                                                 PREVIOUS_PRECISION)
+    walls, prev_walls, sim_s, prev_sim_s = _interleaved(genes, protocol, previous, cores,
+                                                        args.repeats)
+    batch_s, prev_s = min(walls), min(prev_walls)
+    pair_ratios = [p / w for w, p in zip(walls, prev_walls, strict=True)]
     n_scalar = min(args.population, cores)
     scalar_s, scalar_sim_s, _ = _throughput(genes[:n_scalar], protocol, cores, 'scalar', 1)
     short = replace(protocol, duration_s=args.reference_seconds,
@@ -199,6 +223,10 @@ def _bench(args: argparse.Namespace) -> int:
         'previous_sim_seconds_per_s_per_core': prev_rate,
         'previous_wall_s_all_repeats': prev_walls,
         'default_over_previous': batch_rate / prev_rate,
+        'default_over_previous_median_of_pairs': float(np.median(pair_ratios)),
+        'default_over_previous_note': (
+            'repeats timed in turn (default, previous, ...); the ratio is of the best of each, '
+            'the median is of the ratios of adjacent pairs'),
         'make_paper_hours_estimate': paper_sim_s / (batch_rate * machine_cores) / 3600.0,
         'make_paper_estimate_note': (
             f'{PAPER_EVALUATIONS:,} evaluations of {protocol.duration_s:g} s at this rate on '
@@ -235,7 +263,8 @@ def register_bench(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument('--json', action='store_true', help='print JSON')
     p.add_argument('--cores', type=int, default=None, help='threads for the batch engine')
     p.add_argument('--population', type=int, default=64, help='gaits in the batch')
-    p.add_argument('--repeats', type=int, default=3, help='timed batch runs (best is reported)')
+    p.add_argument('--repeats', type=int, default=5,
+                   help='timed batch runs of each configuration, in turn (best is reported)')
     p.add_argument('--reference-seconds', type=float, default=0.5,
                    help='simulated seconds for timing the reference')
     p.set_defaults(func=_bench)
