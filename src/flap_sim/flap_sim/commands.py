@@ -108,17 +108,6 @@ def register_evaluate(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_evaluate)
 
 
-def _throughput(genes: np.ndarray, protocol: EvaluationProtocol, cores: int, kernel: str,
-                repeats: int, precision: str | None = None) -> tuple[float, float, list[float]]:
-    """(best wall s, simulated s, all wall times) of evaluating ``genes`` ``repeats`` times."""
-    walls = []
-    sim_s = 0.0
-    for _ in range(max(1, repeats)):
-        wall, sim_s = _timed(genes, protocol, cores, kernel, precision)
-        walls.append(wall)
-    return min(walls), sim_s, walls
-
-
 def _timed(genes: np.ndarray, protocol: EvaluationProtocol, cores: int, kernel: str,
            precision: str | None) -> tuple[float, float]:
     """(wall s, simulated s) of one evaluation of ``genes``."""
@@ -135,7 +124,7 @@ def _interleaved(genes: np.ndarray, default: EvaluationProtocol, previous: Evalu
     walls: list[float] = []
     prev_walls: list[float] = []
     sim_s = prev_sim_s = 0.0
-    for _ in range(max(1, repeats)):
+    for _ in range(repeats):
         wall, sim_s = _timed(genes, default, cores, 'lanes', None)
         walls.append(wall)
         wall, prev_sim_s = _timed(genes, previous, cores, 'lanes', PREVIOUS_PRECISION)
@@ -195,7 +184,7 @@ def _bench(args: argparse.Namespace) -> int:
     batch_s, prev_s = min(walls), min(prev_walls)
     pair_ratios = [p / w for w, p in zip(walls, prev_walls, strict=True)]
     n_scalar = min(args.population, cores)
-    scalar_s, scalar_sim_s, _ = _throughput(genes[:n_scalar], protocol, cores, 'scalar', 1)
+    scalar_s, scalar_sim_s = _timed(genes[:n_scalar], protocol, cores, 'scalar', None)
     short = replace(protocol, duration_s=args.reference_seconds,
                     window_s=min(protocol.window_s, 0.5 * args.reference_seconds))
     start = time.perf_counter()
