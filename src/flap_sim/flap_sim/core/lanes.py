@@ -267,7 +267,7 @@ def _kin(W, kb, cst, mom):  # noqa: ANN001, ANN202
 @numba.njit(cache=True, inline='always', error_model='numpy')
 def _panel_air(W, kb, k, ln, u, w, thd):  # noqa: ANN001, ANN202
     """Air velocity coefficients (a + s b) of panel ``k`` in lane ``ln`` into its R_PAN rows
-    (``_strips`` then writes the panel's force sums whole)."""
+    (``_strips_f32``/``_f64`` then write the panel's force sums whole)."""
     rp = (R_PAN + 4 * k) * L + ln
     W[rp], W[rp + L], W[rp + 2 * L], W[rp + 3 * L] = panel_air(
         W, (kb + k * P_SIZE) * L + ln, L, u, w, thd)
@@ -286,45 +286,30 @@ def _as_float64(x):  # noqa: ANN001, ANN202
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _strips(W, n_in, half_rho_c, cst, st_s, st_w, single, S, D):  # noqa: ANN001, ANN202
-    """Strip forces of both panels (strips 0..n_in on the inner one) into the panel sums.
+def _strips_f32(W, n_in, half_rho_c, cst, st_s, st_w, S):  # noqa: ANN001, ANN202
+    """Strip forces of both panels (strips 0..n_in on the inner one) into the panel sums, the
+    per-strip arithmetic in float32 (twice the lanes per SIMD register) in the scratch ``S``
+    (8, L); the state stays float64.
 
-    ``single``: the per-strip arithmetic in float32 (twice the lanes per SIMD register), in the
-    float32 scratch ``S``; else float64 in the scratch ``D`` (both (8, L)); the state stays
-    float64. Compiled once and called (not inlined): the kernel holds one copy of each loop,
-    which halves its compile time.
+    Compiled once and called (not inlined): the kernel holds one copy of each loop, which
+    halves its compile time. One function per precision, and ``S`` indexed by rows rather than
+    sliced, so that nothing in it is reference counted: numba prunes every incref/decref pair
+    here, where a precision branch and row views left 23 atomic counts per call (10 % of a
+    step, measured).
     """
     ns = st_s.size
-    if single:
-        _panel_strips(W, 0, 0, n_in, half_rho_c, cst, st_s, st_w, S, _as_float32,
-                      vm.atan2_f32, vm.exp_f32)
-        _panel_strips(W, 1, n_in, ns, half_rho_c, cst, st_s, st_w, S, _as_float32,
-                      vm.atan2_f32, vm.exp_f32)
-    else:
-        _panel_strips(W, 0, 0, n_in, half_rho_c, cst, st_s, st_w, D, _as_float64, vm.atan2,
-                      vm.exp)
-        _panel_strips(W, 1, n_in, ns, half_rho_c, cst, st_s, st_w, D, _as_float64, vm.atan2,
-                      vm.exp)
+    _panel_strips(W, 0, 0, n_in, half_rho_c, cst, st_s, st_w, S, _as_float32, vm.atan2_f32,
+                  vm.exp_f32)
+    _panel_strips(W, 1, n_in, ns, half_rho_c, cst, st_s, st_w, S, _as_float32, vm.atan2_f32,
+                  vm.exp_f32)
 
 
-@numba.njit(cache=True, inline='always', error_model='numpy')
-def _gather_panel(W, rp, pan, ac):  # noqa: ANN001, ANN202
-    """Copy a panel's four air-velocity rows (from W row ``rp / L``) into ``pan`` (in its
-    dtype) and zero the sums ``ac``: the scratch block of ``_strips_f64``/``_strips_f32``."""
-    for ln in range(L):
-        for m in range(4):
-            pan[m, ln] = W[rp + m * L + ln]
-            ac[m, ln] = 0
-    return
-
-
-@numba.njit(cache=True, inline='always', error_model='numpy')
-def _scatter_sums(W, rs, ac):  # noqa: ANN001, ANN202
-    """Write a scratch block's four force sums to W from row ``rs / L`` on (as float64)."""
-    for ln in range(L):
-        for m in range(4):
-            W[rs + m * L + ln] = ac[m, ln]
-    return
+@numba.njit(cache=True, error_model='numpy')
+def _strips_f64(W, n_in, half_rho_c, cst, st_s, st_w, D):  # noqa: ANN001, ANN202
+    """``_strips_f32`` in float64, in the scratch ``D`` (8, L)."""
+    ns = st_s.size
+    _panel_strips(W, 0, 0, n_in, half_rho_c, cst, st_s, st_w, D, _as_float64, vm.atan2, vm.exp)
+    _panel_strips(W, 1, n_in, ns, half_rho_c, cst, st_s, st_w, D, _as_float64, vm.atan2, vm.exp)
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
@@ -340,13 +325,16 @@ def _panel_strips(W, k, j0, j1, half_rho_c, cst, st_s, st_w, block, real, atan2,
     zero, one = real(0.0), real(1.0)
     a, a0, cd0, ki = real(cst[C_A]), real(cst[C_A0]), real(cst[C_CD0]), real(cst[C_KI])
     stall, inv_scale = real(cst[C_STALL]), real(1.0 / cst[C_SCALE])
-    ac, pan = block[:4], block[4:]
-    _gather_panel(W, (R_PAN + 4 * k) * L, pan, ac)
+    rp = (R_PAN + 4 * k) * L
+    for ln in range(L):
+        for m in range(4):
+            block[4 + m, ln] = W[rp + m * L + ln]
+            block[m, ln] = 0
     for j in range(j0, j1):
         s = real(st_s[j])
         hw = real(half_rho_c * st_w[j])
         for ln in range(L):
-            wc, wn, vv = strip_air(pan[0, ln], pan[1, ln], pan[2, ln], pan[3, ln], s)
+            wc, wn, vv = strip_air(block[4, ln], block[5, ln], block[6, ln], block[7, ln], s)
             ok = vv > zero
             inv = one / (vv if ok else one)
             alpha = atan2(wn, -wc)
@@ -355,9 +343,12 @@ def _panel_strips(W, k, j0, j1, half_rho_c, cst, st_s, st_w, block, real, atan2,
             f_c, f_n = strip_force(cl, cd, wc, wn, hw * vv)
             f_c = f_c if ok else zero
             f_n = f_n if ok else zero
-            ac[0, ln], ac[1, ln], ac[2, ln], ac[3, ln] = strip_sums(
-                ac[0, ln], ac[1, ln], ac[2, ln], ac[3, ln], s, f_c, f_n)
-    _scatter_sums(W, (R_SUM + 4 * k) * L, ac)
+            block[0, ln], block[1, ln], block[2, ln], block[3, ln] = strip_sums(
+                block[0, ln], block[1, ln], block[2, ln], block[3, ln], s, f_c, f_n)
+    rs = (R_SUM + 4 * k) * L
+    for ln in range(L):
+        for m in range(4):
+            W[rs + m * L + ln] = block[m, ln]
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
@@ -438,7 +429,10 @@ def _derivs(W, ry, kb, rdy, cst, st_s, st_w, n_in, cos_it, sin_it, single, S, D)
         W[R_U * L + ln], W[R_W * L + ln], W[R_CTH * L + ln], W[R_STH * L + ln] = u, w, cth, sth
         _panel_air(W, kb, 0, ln, u, w, thd)
         _panel_air(W, kb, 1, ln, u, w, thd)
-    _strips(W, n_in, half_rho_c, cst, st_s, st_w, single, S, D)
+    if single:
+        _strips_f32(W, n_in, half_rho_c, cst, st_s, st_w, S)
+    else:
+        _strips_f64(W, n_in, half_rho_c, cst, st_s, st_w, D)
     _stage_post(W, ry, kb, rdy, cst, cos_it, sin_it)
 
 
@@ -655,40 +649,40 @@ def _run_worker(ring, ctl, park, park_steps, genes, theta0, speed0, n_steps_arr,
             if ind < 0:
                 continue
             k = steps[ln]
-            r = rec[ln]
             ppos, pnet = W[R_PPOS * L + ln], W[R_PNET * L + ln]
-            if k >= r[RAW_K_WS]:
-                r[RAW_PPOS_WINDOW] += ppos
-                r[RAW_PNET_WINDOW] += pnet
-                r[RAW_N_WINDOW] += 1.0
-            r[RAW_PPOS_ALL] += ppos
-            r[RAW_PNET_ALL] += pnet
-            r[RAW_N_ALL] += 1.0
+            if k >= rec[ln, RAW_K_WS]:
+                rec[ln, RAW_PPOS_WINDOW] += ppos
+                rec[ln, RAW_PNET_WINDOW] += pnet
+                rec[ln, RAW_N_WINDOW] += 1.0
+            rec[ln, RAW_PPOS_ALL] += ppos
+            rec[ln, RAW_PNET_ALL] += pnet
+            rec[ln, RAW_N_ALL] += 1.0
             reason = _guard(W[R_YT * L + ln], W[(R_YT + 1) * L + ln],
                                   W[(R_YT + 2) * L + ln], W[(R_YT + 3) * L + ln],
                                   W[(R_YT + 4) * L + ln], W[(R_YT + 5) * L + ln],
                                   guards[0], guards[1], guards[2])
             done = False
             if reason != REASON_NONE:
-                r[RAW_TRIP_STEP], r[RAW_REASON] = k + 1, reason
+                rec[ln, RAW_TRIP_STEP], rec[ln, RAW_REASON] = k + 1, reason
                 done = True
             else:
                 for m in range(6):
                     W[(R_Y + m) * L + ln] = W[(R_YT + m) * L + ln]
                 x, z = W[R_Y * L + ln], W[(R_Y + 1) * L + ln]
-                r[RAW_LAST_STEP], r[RAW_X_LAST], r[RAW_Z_LAST] = k + 1, x, z
-                r[RAW_DEV_ALL] = max(r[RAW_DEV_ALL], abs(z - r[RAW_Z0]))
-                k_ws = int(r[RAW_K_WS])
+                rec[ln, RAW_LAST_STEP], rec[ln, RAW_X_LAST], rec[ln, RAW_Z_LAST] = k + 1, x, z
+                rec[ln, RAW_DEV_ALL] = max(rec[ln, RAW_DEV_ALL], abs(z - rec[ln, RAW_Z0]))
+                k_ws = int(rec[ln, RAW_K_WS])
                 if k + 1 == k_ws:
-                    r[RAW_X_WS], r[RAW_Z_WS], r[RAW_WS_REACHED] = x, z, 1.0
+                    rec[ln, RAW_X_WS], rec[ln, RAW_Z_WS], rec[ln, RAW_WS_REACHED] = x, z, 1.0
                 if k + 1 >= k_ws:
-                    r[RAW_DEV_WINDOW] = max(r[RAW_DEV_WINDOW], abs(z - r[RAW_Z_WS]))
+                    rec[ln, RAW_DEV_WINDOW] = max(rec[ln, RAW_DEV_WINDOW],
+                                                  abs(z - rec[ln, RAW_Z_WS]))
                 steps[ln] = k + 1
                 done = k + 1 >= n_steps_arr[ind]
             nxt = -1
             if done:
                 for m in range(RAW_SIZE):
-                    raw[ind, m] = r[m]
+                    raw[ind, m] = rec[ln, m]
                 lane_ind[ln] = -1
                 live -= 1
                 nxt = _next(ring, ctl, -1)
