@@ -252,3 +252,37 @@ def test_population_must_be_n_by_8(shape):
 def test_unknown_precision_is_refused():
     with pytest.raises(ValueError, match='precision=.*not one of mixed, float64'):
         evaluate_batch(_random(2, 15), SHORT, precision='half')
+
+
+def test_float32_strips_agree_with_float64_and_carry_nothing_in_still_air():
+    """The fast-math float32 strips (FMA, reciprocal square-root estimate) against the IEEE
+    float64 ones on the same panel air; lanes whose air is still or nearly so (squares that
+    are zero, subnormal or tiny in float32) get exactly no force, never a NaN."""
+    from flap_sim.core import lanes
+    from flap_sim.core.aircraft import Aircraft
+    from flap_sim.core.dynamics import model_params
+    from flap_sim.core.kernel_layout import C_CHORD, C_RHO, model_arrays
+
+    cst, st_s, st_w, _, n_in, *_ = model_arrays(model_params(Aircraft()))
+    L = lanes.LANES
+    rng = np.random.default_rng(21)
+    pan = rng.uniform(-15.0, 15.0, (8, L))  # a_c, b_c, a_n, b_n of both panels, per lane
+    still = {0: 0.0, 1: 5e-20, 2: 1e-19, 3: 9e-19}  # lane: air speed at every strip
+    for ln, v in still.items():
+        pan[:, ln] = 0.0
+        pan[0, ln] = pan[4, ln] = v  # chordwise air v, no span gradient
+    W = np.zeros(lanes.N_ROWS * L)
+    W[lanes.R_PAN * L:(lanes.R_PAN + 8) * L] = pan.ravel()
+    half_rho_c = 0.5 * cst[C_RHO] * cst[C_CHORD]
+    W32, W64 = W.copy(), W.copy()
+    lanes._strips_f32(W32, n_in, half_rho_c, cst, st_s, st_w, np.zeros((8, L), np.float32))
+    lanes._strips_f64(W64, n_in, half_rho_c, cst, st_s, st_w, np.zeros((8, L)))
+    s32 = W32[lanes.R_SUM * L:(lanes.R_SUM + 8) * L].reshape(8, L)
+    s64 = W64[lanes.R_SUM * L:(lanes.R_SUM + 8) * L].reshape(8, L)
+    assert np.all(np.isfinite(s32))
+    for ln in still:
+        assert np.all(s32[:, ln] == 0.0), ln
+    moving = [ln for ln in range(L) if ln not in still]
+    scale = np.max(np.abs(s64[:, moving]), axis=1, keepdims=True)
+    assert np.max(np.abs(s32[:, moving] - s64[:, moving]) / scale) < 2e-5
+    assert not np.array_equal(s32[:, moving], s64[:, moving])  # float32 really ran
