@@ -25,7 +25,8 @@ def _prefer_512_bit_vectors() -> bool:
     """Add ``-prefer-256-bit`` to numba's target features on AVX-512 hosts; True if it did.
 
     Acts only when NUMBA_CPU_FEATURES (or ``numba.config.CPU_FEATURES``) is not set already; it
-    changes no result (the kernels have no reductions across lanes and no fast-math)."""
+    changes no result (the kernels have no reductions across lanes, and their one fast-math
+    flag, FMA contraction in the float32 strips, rounds the same at every vector width)."""
     if getattr(numba.config, 'CPU_FEATURES', None) or 'NUMBA_CPU_FEATURES' in os.environ:
         return False
     features = llvmlite.binding.get_host_cpu_features().flatten()

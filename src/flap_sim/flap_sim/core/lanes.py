@@ -285,16 +285,13 @@ def _as_float64(x):  # noqa: ANN001, ANN202
     return x
 
 
-#: The float32 strips' fast-math flags: LLVM may fuse a multiply and an add into one FMA and
-#: replace 1 / sqrt by a refined reciprocal estimate (not ``nnan``/``ninf``: NaN and infinity
-#: keep their meaning, so a select still drops what a still strip computes). 20 % off the
-#: float32 strip loops, about 1e-7 relative on a strip; the float64 path keeps plain IEEE
-#: arithmetic, so its agreement with the scalar kernel and the reference stays as it was.
-STRIP_F32_FASTMATH = {'contract', 'arcp'}
-#: Air speed (m/s) at or below which a float32 strip carries no force: 1e-18 keeps the square
-#: of any speed above it a normal float32, the range for which the reciprocal square-root
-#: estimate and its refinement are specified; a force of order 1e-36 N adds nothing to a panel.
-STILL_AIR_F32 = 1e-18
+#: The float32 strips' fast-math flag: LLVM may fuse a multiply and an add into one FMA (one
+#: rounding instead of two). 9 % off the float32 strip loops, which take half of a step; not
+#: ``arcp`` (a reciprocal square-root estimate, 10 % more) because the estimate differs
+#: between AVX2 and AVX-512, and results would then depend on the host's vector width; FMA
+#: rounds the same on every host with FMA (all AVX2 and AVX-512 ones). The float64 path keeps
+#: plain IEEE arithmetic, so its agreement with the scalar kernel and the reference stays.
+STRIP_F32_FASTMATH = {'contract'}
 
 
 @numba.njit(cache=True, error_model='numpy', fastmath=STRIP_F32_FASTMATH)
@@ -310,34 +307,31 @@ def _strips_f32(W, n_in, half_rho_c, cst, st_s, st_w, S):  # noqa: ANN001, ANN20
     step, measured).
     """
     ns = st_s.size
-    _panel_strips(W, 0, 0, n_in, half_rho_c, cst, st_s, st_w, S, STILL_AIR_F32, _as_float32,
-                  vm.atan2_f32, vm.exp_f32)
-    _panel_strips(W, 1, n_in, ns, half_rho_c, cst, st_s, st_w, S, STILL_AIR_F32, _as_float32,
-                  vm.atan2_f32, vm.exp_f32)
+    _panel_strips(W, 0, 0, n_in, half_rho_c, cst, st_s, st_w, S, _as_float32, vm.atan2_f32,
+                  vm.exp_f32)
+    _panel_strips(W, 1, n_in, ns, half_rho_c, cst, st_s, st_w, S, _as_float32, vm.atan2_f32,
+                  vm.exp_f32)
 
 
 @numba.njit(cache=True, error_model='numpy')
 def _strips_f64(W, n_in, half_rho_c, cst, st_s, st_w, D):  # noqa: ANN001, ANN202
     """``_strips_f32`` in float64, in the scratch ``D`` (8, L)."""
     ns = st_s.size
-    _panel_strips(W, 0, 0, n_in, half_rho_c, cst, st_s, st_w, D, 0.0, _as_float64, vm.atan2,
-                  vm.exp)
-    _panel_strips(W, 1, n_in, ns, half_rho_c, cst, st_s, st_w, D, 0.0, _as_float64, vm.atan2,
-                  vm.exp)
+    _panel_strips(W, 0, 0, n_in, half_rho_c, cst, st_s, st_w, D, _as_float64, vm.atan2, vm.exp)
+    _panel_strips(W, 1, n_in, ns, half_rho_c, cst, st_s, st_w, D, _as_float64, vm.atan2, vm.exp)
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
-def _panel_strips(W, k, j0, j1, half_rho_c, cst, st_s, st_w, block, still, real, atan2, exp):  # noqa: ANN001, ANN202, E501
+def _panel_strips(W, k, j0, j1, half_rho_c, cst, st_s, st_w, block, real, atan2, exp):  # noqa: ANN001, ANN202, E501
     """Force sums of panel ``k`` (strips j0..j1) into its R_SUM rows, in the precision of the
     scratch ``block`` (8, L), of the cast ``real`` and of ``atan2`` and ``exp``: float64 with
     ``_as_float64``, ``vm.atan2``, ``vm.exp``; float32 with ``_as_float32``,
     ``vm.atan2_f32``, ``vm.exp_f32`` (every constant cast, so nothing promotes).
 
     The panel's air-velocity coefficients are copied into rows 4..7 of ``block`` and its sums
-    accumulated, lane by lane, in rows 0..3, then written to W once. A strip whose air speed
-    is ``still`` or less carries no force (0.0 in float64, as the scalar kernel).
+    accumulated, lane by lane, in rows 0..3, then written to W once.
     """
-    zero, one, still = real(0.0), real(1.0), real(still)
+    zero, one = real(0.0), real(1.0)
     a, a0, cd0, ki = real(cst[C_A]), real(cst[C_A0]), real(cst[C_CD0]), real(cst[C_KI])
     stall, inv_scale = real(cst[C_STALL]), real(1.0 / cst[C_SCALE])
     rp = (R_PAN + 4 * k) * L
@@ -350,7 +344,7 @@ def _panel_strips(W, k, j0, j1, half_rho_c, cst, st_s, st_w, block, still, real,
         hw = real(half_rho_c * st_w[j])
         for ln in range(L):
             wc, wn, vv = strip_air(block[4, ln], block[5, ln], block[6, ln], block[7, ln], s)
-            ok = vv > still
+            ok = vv > zero
             inv = one / (vv if ok else one)
             alpha = atan2(wn, -wc)
             cl, cd = _coefficients(alpha, wn * inv, -wc * inv, a, a0, cd0, ki, stall, inv_scale,
