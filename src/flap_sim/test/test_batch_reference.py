@@ -6,8 +6,11 @@ import numpy as np
 import pytest
 
 from flap_sim.commands import parse_gait
-from flap_sim.core import vecmath
+from flap_sim.core import lanes, vecmath
+from flap_sim.core.aircraft import Aircraft
 from flap_sim.core.batch import MIN_LANE_POPULATION, evaluate_batch
+from flap_sim.core.dynamics import model_params
+from flap_sim.core.kernel_layout import C_CHORD, C_RHO, model_arrays
 from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER, GENE_NAMES
 from flap_sim.core.lanes import LANES, SLICE_STEPS
 from flap_sim.core.protocol import STATUSES, EvaluationProtocol
@@ -258,13 +261,8 @@ def test_float32_strips_agree_with_float64_and_stay_finite_in_still_air():
     """The float32 strips (compiled with FMA contraction) against the IEEE float64 ones on the
     same panel air: within 2e-5 of each panel sum's scale; lanes whose air is still (no force)
     or nearly so (squares that are subnormal or zero in float32) finite, never a NaN."""
-    from flap_sim.core import lanes
-    from flap_sim.core.aircraft import Aircraft
-    from flap_sim.core.dynamics import model_params
-    from flap_sim.core.kernel_layout import C_CHORD, C_RHO, model_arrays
-
     cst, st_s, st_w, _, n_in, *_ = model_arrays(model_params(Aircraft()))
-    L = lanes.LANES
+    L = LANES
     rng = np.random.default_rng(21)
     pan = rng.uniform(-15.0, 15.0, (8, L))  # a_c, b_c, a_n, b_n of both panels, per lane
     still = {0: 0.0, 1: 5e-20, 2: 1e-19, 3: 1e-30}  # lane: air speed at every strip
