@@ -534,3 +534,19 @@ def test_a_stream_from_states_starts_its_chunks_at_states_only(controller):
         assert starts == [0.25], starts  # within refill_lead_s (0.25 s) of the end
     finally:
         sim.close()
+
+
+def test_the_open_loop_controller_starts_without_the_simulator():
+    """A ``flap fly`` flight starts a controller node in a fresh process: the open loop and the
+    PI use no simulator, so the node's module imports neither it nor numba and scipy (a
+    second of every flight's start, on a core its sim and recorder share; the phugoid mode
+    imports them where it designs its loop, which test_phugoid.py flies)."""
+    import subprocess
+    import sys
+
+    code = ('import sys, flap_controller.controller_node; '
+            'print(sorted(m for m in ("numba", "scipy", "flap_sim.core.simulator") '
+            'if m in sys.modules))')
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=120, check=True)
+    assert done.stdout.strip() == '[]', done.stdout

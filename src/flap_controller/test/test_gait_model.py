@@ -144,6 +144,26 @@ def test_not_yaml_or_missing_file_raise_value_error(tmp_path):
         load_gait_model(tmp_path / 'list.yaml')
 
 
+def test_a_model_file_cannot_run_code(tmp_path):
+    """A model.yaml is a file users pass around: a Python tag in it is refused as YAML, with
+    the file named, before anything is built (the loader is PyYAML's safe one, in C here)."""
+    marker = tmp_path / 'ran'
+    data = model_to_dict(_model())
+    data['fitted_by'] = 'PLACEHOLDER'
+    text = yaml.safe_dump(data, sort_keys=False).replace(
+        'PLACEHOLDER', f"!!python/object/apply:os.system ['touch {marker}']")
+    path = tmp_path / 'model.yaml'
+    path.write_text(text, encoding='utf-8')
+    with pytest.raises(ValueError, match='not valid YAML') as err:
+        load_gait_model(path)
+    assert str(path) in str(err.value)
+    assert not marker.exists()
+    # the model itself, without the tag, loads: the refusal is the tag's
+    path.write_text(text.replace(f"!!python/object/apply:os.system ['touch {marker}']", 'x'),
+                    encoding='utf-8')
+    assert load_gait_model(path).speed_domain_mps == _model().speed_domain_mps
+
+
 def test_format_tag_is_written():
     assert model_to_dict(_model())['format'] == MODEL_FORMAT
 

@@ -163,11 +163,17 @@ def model_from_dict(data: Any) -> AnyGaitModel:
                      metadata=metadata, calibration=calibration)  # type: ignore[arg-type]
 
 
+#: PyYAML's safe loader in C where libyaml is there (a calibrated model, 18 kB, loads in 8
+#: instead of 53 ms, in every controller node and every process that reads it): the same
+#: data, and like ``safe_load`` it builds no Python object a file could name.
+SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
+
 def load_gait_model(path: str | Path) -> AnyGaitModel:
     """Read a model.yaml; ``ValueError`` names the file and what is wrong with it."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text(encoding='utf-8'))
+        data = yaml.load(path.read_text(encoding='utf-8'), Loader=SAFE_LOADER)
     except OSError as err:
         raise ValueError(f'{path}: cannot read gait model: {err}') from None
     except yaml.YAMLError as err:

@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -40,7 +41,11 @@ from flap_sim.core.aircraft import Aircraft
 from flap_sim.core.checks import check_float
 from flap_sim.core.kinematics import DESIGN_LOWER, DESIGN_UPPER
 from flap_sim.core.protocol import EvaluationProtocol
-from flap_sim.core.simulator import Simulator
+
+if TYPE_CHECKING:
+    # imported where a design flies it (numba and scipy with it: a second of a controller
+    # node's start, which the open loop and the PI never use)
+    from flap_sim.core.simulator import Simulator
 
 #: State of the strobe: altitude, pitch, horizontal and vertical velocity, pitch rate.
 STATE_NAMES = ('z_m', 'pitch_rad', 'vx_mps', 'vz_mps', 'pitch_rate_radps')
@@ -157,7 +162,9 @@ class _Map:
         self.genes = np.asarray(genes, dtype=np.float64)
         self.period = float(self.genes[1])
         self.dt = dt_s
-        self.sim = Simulator(aircraft, EvaluationProtocol(dt_s=dt_s))
+        from flap_sim.core.simulator import Simulator
+
+        self.sim: Simulator = Simulator(aircraft, EvaluationProtocol(dt_s=dt_s))
         # start the beat at an integer number of periods so the gait's clock matches
         self.k0 = 1
         self.speed = 0.0  # mean speed of the last beat (distance over time)
@@ -233,6 +240,8 @@ def linearize(genes: tuple[float, ...], dt_s: float = 0.005, initial_speed_mps: 
     p = m.period
     zero = np.zeros(2)
     # settle on the gait, then Newton on the orbit (pitch, vx, vz, pitch rate; z is neutral)
+    from flap_sim.core.simulator import Simulator
+
     sim = Simulator(aircraft, EvaluationProtocol(dt_s=dt_s))
     sim.reset(initial_speed_mps)
     n_settle = round(math.ceil(SETTLE_S / p) * p / dt_s)

@@ -26,10 +26,10 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from flap_controller.core.analysis import FlightSeries
 from flap_controller.core.config import ControllerConfig, check_range
 from flap_controller.core.phugoid import (
     DEFAULT_BOUNDS,
@@ -45,8 +45,12 @@ from flap_controller.core.speed_plan import SpeedPlan
 from flap_controller.core.streaming import StreamPolicy, chunk_end_s, command_time_s
 from flap_controller.core.switching import KinematicsSwitcher, SwitchState
 from flap_sim.core.sim_config import SimConfig
-from flap_sim.core.simulator import Simulator
 from flap_sim.core.trajectory import KNOT_EPS_S, quintic_hermite
+
+if TYPE_CHECKING:  # imported where a flight is flown in process: the controller node
+    # imports this module and flies none (phugoid.py says why)
+    from flap_controller.core.analysis import FlightSeries
+    from flap_sim.core.simulator import Simulator
 
 
 def fly_timeline(sim: Simulator, switcher: KinematicsSwitcher, n: int) -> int:
@@ -324,6 +328,8 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
         raise ValueError(f'command_delay_s={delay_s!r} outside the allowed range '
                          f'[lead_s={lead_s:g}, 10] s')
     cache = cache or DesignCache(horizon_s=horizon_s, lead_s=lead_s)
+    from flap_sim.core.simulator import Simulator
+
     sim = Simulator()
     sim.reset(initial_speed_mps)
     dt = sim.protocol.dt_s
@@ -419,6 +425,8 @@ def fly_schedule(model: object, schedule: Sequence[tuple[float, float]], duratio
     data = np.array(rows)
     desired_list = [(float(t), float(model.clamp_speed(v)[0]))  # type: ignore[attr-defined]
                     for t, v in schedule]
+    from flap_controller.core.analysis import FlightSeries
+
     return FlightSeries(data[:, 0], data[:, 1], data[:, 2], data[:, 3], desired_list, periods,
                         'step simulator')
 
