@@ -81,7 +81,8 @@ def _fly(args: argparse.Namespace) -> int:
                           schedule=steps, duration_s=duration, domain_id=pick_domains(1)[0],
                           **common)  # type: ignore[arg-type]
         bag = run_flights([spec], 1)[0]
-        rc = analyze_schedule(bag, out, args.window, args.band, steps, duration, spec.note)
+        rc = analyze_schedule(bag, out, args.window, args.band, steps, duration, spec.note,
+                              spec.series)
         if spec.note:
             print(f'note: {spec.note}')
         return rc
@@ -100,7 +101,7 @@ def _fly(args: argparse.Namespace) -> int:
     rows = []
     for spec, bag in zip(specs, bags, strict=True):
         v = spec.schedule[0][1]
-        series = analysis.load_flight(bag)
+        series = spec.series if spec.series is not None else analysis.load_flight(bag)
         flights.append((v, series))
         rows.append(analysis.speed_row(series, v, args.window, note=spec.note,
                                        t_end_s=spec.duration_s))
@@ -122,10 +123,13 @@ def steady_gap_note(model: AnyGaitModel, speed_mps: float) -> str:
 
 def analyze_schedule(bag: Path, out: Path, window_s: float, band: float,
                      steps: list[tuple[float, float]] | None = None,
-                     duration_s: float | None = None, note: str = '') -> int:
+                     duration_s: float | None = None, note: str = '',
+                     series: analysis.FlightSeries | None = None) -> int:
     """Transitions table and Fig. 4 of one schedule flight (``duration_s``: how long it was
-    meant to fly, so that an early end shows; ``note``: why it ended, if it did)."""
-    series = analysis.load_flight(bag)
+    meant to fly, so that an early end shows; ``note``: why it ended, if it did; ``series``:
+    the bag's, where the flight has read it already)."""
+    if series is None:
+        series = analysis.load_flight(bag)
     rows = analysis.step_rows(series, window_s, band, steps, duration_s)
     analysis.write_step_table(rows, out, band, note)
     analysis.plot_transitions(series, rows, out / 'transitions.png')

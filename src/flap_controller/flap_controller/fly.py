@@ -28,7 +28,6 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile
-from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
@@ -86,6 +85,9 @@ class FlightSpec:
     #: applied through the sim's ``disturb`` service at their sim times, in time order
     disturbances: list[Disturbance] = field(default_factory=list)
     note: str = ''
+    #: what the analysis reads from the bag, read once by the flight (in its thread) as it
+    #: checks that the recording is whole; None until then
+    series: analysis.FlightSeries | None = None
 
     def __post_init__(self) -> None:
         self.disturbances = checked_disturbances(self.disturbances, self.duration_s)
@@ -203,7 +205,7 @@ class Flight:
         self.controller = NodeProcess('controller', [
             '--ros-args', *ctrl_args, *node_params(spec.controller_params)], env=env,
             log_path=logs / 'controller.log')
-        self.t_sim_s = -1.0  # latest /clock
+        self.t_sim_s = -1.0  # the latest state's time
         self.invalid_reason = ''  # the first non-OK flight state
         self.answers = 0  # /model_speed messages: the controller answers each desired speed
         self.chunks = 0  # /joint_command messages seen
@@ -225,11 +227,13 @@ class Flight:
         rclpy.init(context=self.ctx, domain_id=self.spec.domain_id)
         node = rclpy.create_node(f'fly_{self.spec.name}'.replace('.', '_'), context=self.ctx)
         self.node = node
-        # thousands of /clock and /flight_state messages a flight: the EventsExecutor where
+        # thousands of /flight_state messages a flight: the EventsExecutor where
         # there is one (flap_sim.ros_util says why and when not)
         self.executor = events_executor(self.ctx) or SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(node)
-        node.create_subscription(Clock, '/clock', self._on_clock, 10)
+        # the sim's time from its states, not from /clock: the sim publishes both at 100 Hz,
+        # at a pause both once more, and one topic less is 6,000 callbacks a minute of flight
+        # less here and one reader less for the sim to serve
         node.create_subscription(FlightState, '/flight_state', self._on_state, 10)
         self.desired_pub = node.create_publisher(Float64, '/desired_speed', QoSProfile(
             depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))
@@ -248,10 +252,8 @@ class Flight:
         self.executor.shutdown()
         rclpy.try_shutdown(context=self.ctx)
 
-    def _on_clock(self, msg: Clock) -> None:
-        self.t_sim_s = _stamp_s(msg.clock)
-
     def _on_state(self, msg: FlightState) -> None:
+        self.t_sim_s = _stamp_s(msg.header.stamp)
         if int(msg.status) != FlightState.STATUS_OK and not self.invalid_reason:
             self.invalid_reason = f'flight invalid at t={msg.header.stamp.sec}s: {msg.reason}'
 
@@ -392,7 +394,8 @@ class Flight:
             raise RuntimeError(f'no bag written at {self.spec.bag}')
         # every analysis reads the state from the bag: a flight whose bag lacks part of it
         # fails here, loudly, instead of giving tables of a shorter or broken flight
-        gaps = analysis.state_gaps(self.spec.bag, self.t_sim_s)
+        stamps, self.spec.series = analysis.read_flight(self.spec.bag)
+        gaps = analysis.stamp_gaps(stamps, self.t_sim_s)
         if gaps:
             where = ', '.join(f'{a:.3f}-{b:.3f} s' for a, b in gaps[:5])
             raise RuntimeError(f'flight {self.spec.name}: the bag {self.spec.bag} lacks '

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from flap_controller.core.analysis import load_flight
+from flap_controller.core.analysis import load_flight, read_flight, stamp_gaps
 from flap_controller.core.bagio import make_typestore, read_messages
 
 STATE = 'flap_msgs/msg/FlightState'
@@ -130,3 +130,74 @@ def test_a_gait_change_is_placed_at_its_stamp_not_where_the_recorder_logged_it(t
     assert [p for _, p in series.periods] == [0.3, 0.23]
     assert series.periods[1][0] == pytest.approx(0.985, abs=1e-12)  # not 1.03
     assert series.period_at(1.0) == 0.23
+
+
+ODOM = 'nav_msgs/msg/Odometry'
+
+
+def _odom(ts, t_s: float, vx: float):
+    T = ts.types
+    header = T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](
+        sec=int(t_s), nanosec=int(round((t_s % 1) * 1e9))), frame_id='world')
+    pose = T['geometry_msgs/msg/PoseWithCovariance'](
+        pose=T['geometry_msgs/msg/Pose'](
+            position=T['geometry_msgs/msg/Point'](x=vx * t_s, y=0.0, z=0.0),
+            orientation=T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0)),
+        covariance=np.zeros(36))
+    v3 = T['geometry_msgs/msg/Vector3']
+    twist = T['geometry_msgs/msg/TwistWithCovariance'](
+        twist=T['geometry_msgs/msg/Twist'](linear=v3(x=vx, y=0.0, z=0.0),
+                                           angular=v3(x=0.0, y=0.0, z=0.0)),
+        covariance=np.zeros(36))
+    return T[ODOM](header=header, child_frame_id='base_link', pose=pose, twist=twist)
+
+
+def _state_and_odom_bag(path, state_status: int, corrupt_odom: bool):
+    """Four FlightStates (vx 11, ``state_status``) and four Odometry (vx 9), 0.5 s apart; the
+    third odometry truncated when ``corrupt_odom``."""
+    ts = make_typestore()
+    with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
+        state = writer.add_connection('/flight_state', STATE, typestore=ts)
+        odom = writer.add_connection('/odom', ODOM, typestore=ts)
+        for i in range(4):
+            s = _state(ts, 0.5 * i, 11.0)
+            s.status = state_status
+            writer.write(state, 1000 + 2 * i, ts.serialize_cdr(s, STATE))
+            raw = bytes(ts.serialize_cdr(_odom(ts, 0.5 * i, 9.0), ODOM))
+            writer.write(odom, 1001 + 2 * i, raw[:len(raw) // 3] if corrupt_odom and i == 2
+                         else raw)
+    return path
+
+
+def test_odometry_is_decoded_only_when_no_flight_state_is_ok(tmp_path):
+    """The analysis reads the states; the odometry beside them (half of a flight's bag) is not
+    even decoded then: a broken one does not stop the analysis of a whole flight_state."""
+    series = load_flight(_state_and_odom_bag(tmp_path / 'ok', 0, corrupt_odom=True))
+    assert series.source == 'flight_state' and series.vx_mps.tolist() == [11.0] * 4
+    # no state OK (an invalid flight's bag): the odometry is what there is, read whole
+    series = load_flight(_state_and_odom_bag(tmp_path / 'invalid', 2, corrupt_odom=False))
+    assert series.source == 'odom' and series.vx_mps.tolist() == [9.0] * 4
+    with pytest.raises(ValueError, match='message 2 on topic /odom'):
+        load_flight(_state_and_odom_bag(tmp_path / 'both', 2, corrupt_odom=True))
+
+
+def test_read_flight_gives_every_state_stamp_and_the_series_of_the_ok_ones(tmp_path):
+    """``flap fly`` checks a flight's recording for gaps and takes its series from one read:
+    the stamps are of every state, whatever its status (a gap is a gap), the series of the OK
+    ones, as ``load_flight`` gives it."""
+    ts = make_typestore()
+    path = tmp_path / 'mixed'
+    with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
+        state = writer.add_connection('/flight_state', STATE, typestore=ts)
+        for i in range(5):
+            s = _state(ts, 0.5 * i, 11.0)
+            s.status = 2 if i == 4 else 0
+            writer.write(state, 1000 + i, ts.serialize_cdr(s, STATE))
+    stamps, series = read_flight(path)
+    assert stamps.tolist() == [0.0, 0.5, 1.0, 1.5, 2.0]
+    assert series is not None and series.t_s.tolist() == [0.0, 0.5, 1.0, 1.5]
+    assert series.t_s.tolist() == load_flight(path).t_s.tolist()
+    assert stamp_gaps(stamps, 2.0) == [] and stamp_gaps(stamps, 3.0) == [(2.0, 3.0)]
+    # fewer than two samples to analyse: no series, the stamps still there
+    stamps, series = read_flight(_write_bag(tmp_path / 'one', corrupt_at=None, n=1))
+    assert stamps.tolist() == [0.0] and series is None

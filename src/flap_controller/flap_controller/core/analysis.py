@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from flap_controller.core.bagio import read_messages
+from flap_controller.core.bagio import bag_topics, read_messages
 
 LOG = logging.getLogger(__name__)
 
@@ -72,26 +72,56 @@ def _stamp_s(stamp: Any) -> float:
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
 
 
+STATE_TYPE = 'flap_msgs/msg/FlightState'
+ODOM_TYPE = 'nav_msgs/msg/Odometry'
+
+
 def load_flight(path: str | Path) -> FlightSeries:
     """Read a flight bag: FlightState (else Odometry), desired speeds, active kinematics."""
-    rows: dict[str, list[tuple[float, float, float, float]]] = {'flight_state': [], 'odom': []}
+    series = read_flight(path)[1]
+    if series is None:
+        raise ValueError(f'bag {str(path)!r} has no flight_state or odom samples to analyse')
+    return series
+
+
+def read_flight(path: str | Path, stamps_topic: str = '/flight_state'
+                ) -> tuple[np.ndarray, FlightSeries | None]:
+    """One read of a flight bag: the header stamps of every FlightState on ``stamps_topic``
+    (whatever its status: what ``stamp_gaps`` checks), and the series ``load_flight`` returns
+    (None when there are fewer than two samples to analyse).
+
+    Only the topics the series uses are decoded, and Odometry only when the bag has no
+    FlightState with status OK (a lockstep flight's bag holds 6,000 of each a minute; decoding
+    the odometry nobody used was a third of the time ``flap fly`` spent after its flights)."""
+    topics = bag_topics(path)
+    wanted = tuple(t for t, typ in topics.items() if typ == STATE_TYPE
+                   or (typ == 'std_msgs/msg/Float64' and t.endswith('desired_speed'))
+                   or (typ == 'flap_msgs/msg/WingKinematics' and t.endswith('active_kinematics')))
+    states: list[tuple[float, float, float, float]] = []
+    stamps: list[float] = []
     desired: list[tuple[float, float]] = []
     periods: list[tuple[float, float]] = []
-    for topic, msgtype, t_ns, msg in read_messages(path):
-        if msgtype == 'flap_msgs/msg/FlightState':
+    for topic, msgtype, t_ns, msg in read_messages(path, wanted):
+        if msgtype == STATE_TYPE:
+            t = _stamp_s(msg.header.stamp)
+            if topic == stamps_topic:
+                stamps.append(t)
             if int(msg.status) == 0:
-                rows['flight_state'].append((_stamp_s(msg.header.stamp), msg.x, msg.z, msg.vx))
-        elif msgtype == 'nav_msgs/msg/Odometry':
-            p, v = msg.pose.pose.position, msg.twist.twist.linear
-            rows['odom'].append((_stamp_s(msg.header.stamp), p.x, p.z, v.x))
-        elif msgtype == 'std_msgs/msg/Float64' and topic.endswith('desired_speed'):
+                states.append((t, msg.x, msg.z, msg.vx))
+        elif msgtype == 'std_msgs/msg/Float64':
             if math.isfinite(msg.data):
                 desired.append((t_ns * 1e-9, float(msg.data)))
-        elif msgtype == 'flap_msgs/msg/WingKinematics':
-            if topic.endswith('active_kinematics') and math.isfinite(msg.period):
-                periods.append((_report_time_s(msg, t_ns), float(msg.period)))
-    source = 'flight_state' if rows['flight_state'] else 'odom'
-    data = np.array(rows[source], dtype=np.float64).reshape(-1, 4)
+        elif math.isfinite(msg.period):  # an active_kinematics report
+            periods.append((_report_time_s(msg, t_ns), float(msg.period)))
+    source, rows = 'flight_state', states
+    if not rows:
+        source = 'odom'
+        odom = tuple(t for t, typ in topics.items() if typ == ODOM_TYPE)
+        for _, _, _, msg in (read_messages(path, odom) if odom else ()):
+            p, v = msg.pose.pose.position, msg.twist.twist.linear
+            rows.append((_stamp_s(msg.header.stamp), p.x, p.z, v.x))
+    t_stamps = np.array(stamps, dtype=np.float64)
+    data = np.array(rows, dtype=np.float64).reshape(-1, 4)
     data = data[np.all(np.isfinite(data), axis=1)]
     back = np.nonzero(np.diff(data[:, 0]) < -1e-6)[0]
     if back.size:  # the simulator was reset: analyse what follows the last reset
@@ -100,12 +130,12 @@ def load_flight(path: str | Path) -> FlightSeries:
     if data.shape[0]:
         data = data[np.concatenate([[True], np.diff(data[:, 0]) > 0])]
     if data.shape[0] < 2:
-        raise ValueError(f'bag {str(path)!r} has no flight_state or odom samples to analyse')
+        return t_stamps, None
     # by log time only, stably: two reports logged at one sim time keep their order (sorting
     # the pairs put the smaller period first, as if the new gait had been left again)
-    return FlightSeries(data[:, 0], data[:, 1], data[:, 2], data[:, 3],
-                        sorted(desired, key=lambda e: e[0]), sorted(periods, key=lambda e: e[0]),
-                        source)
+    return t_stamps, FlightSeries(data[:, 0], data[:, 1], data[:, 2], data[:, 3],
+                                  sorted(desired, key=lambda e: e[0]),
+                                  sorted(periods, key=lambda e: e[0]), source)
 
 
 def _report_time_s(msg: Any, log_time_ns: int) -> float:
@@ -127,13 +157,6 @@ class WindowStats:
     t_end_s: float
     mean_mps: float
     altitude_change_m: float
-
-
-def state_gaps(path: str | Path, end_s: float, topic: str = '/flight_state'
-               ) -> list[tuple[float, float]]:
-    """``stamp_gaps`` of the header stamps of the bag's ``topic``."""
-    stamps = [_stamp_s(m.header.stamp) for _, _, _, m in read_messages(path, (topic,))]
-    return stamp_gaps(np.array(stamps, dtype=np.float64), end_s)
 
 
 def stamp_gaps(t_s: np.ndarray, end_s: float) -> list[tuple[float, float]]:

@@ -205,13 +205,7 @@ def read_messages(path: str | Path,
     its topic and index on that topic (0-based, in log-time order).
     """
     path = Path(path)
-    if not path.exists():
-        raise ValueError(f'bag {str(path)!r} does not exist')
-    try:
-        reader = AnyReader([path])
-        reader.open()
-    except Exception as err:  # noqa: BLE001 - rosbags raises several error types
-        raise ValueError(f'bag {str(path)!r} is not readable: {_one_line(err)}') from None
+    reader = _open(path)
     counts: dict[str, int] = {}
     where = 'before its first message'
     try:
@@ -240,6 +234,19 @@ def read_messages(path: str | Path,
         reader.close()
 
 
+def _open(path: Path) -> AnyReader:
+    """An open reader of the bag at ``path``; a one-line ``ValueError`` when it does not exist
+    or does not open."""
+    if not path.exists():
+        raise ValueError(f'bag {str(path)!r} does not exist')
+    try:
+        reader = AnyReader([path])
+        reader.open()
+    except Exception as err:  # noqa: BLE001 - rosbags raises several error types
+        raise ValueError(f'bag {str(path)!r} is not readable: {_one_line(err)}') from None
+    return reader
+
+
 def _one_line(err: BaseException) -> str:
     """``Type: message`` of an exception, on one line."""
     text = ' '.join(str(err).split())
@@ -248,11 +255,7 @@ def _one_line(err: BaseException) -> str:
 
 def bag_topics(path: str | Path) -> dict[str, str]:
     """Topic -> type of a bag (one-line ``ValueError`` if it does not open)."""
-    try:
-        reader = AnyReader([Path(path)])
-        reader.open()
-    except Exception as err:  # noqa: BLE001 - rosbags raises several error types
-        raise ValueError(f'bag {str(path)!r} is not readable: {_one_line(err)}') from None
+    reader = _open(Path(path))
     try:
         return {c.topic: c.msgtype for c in reader.connections}
     finally:
