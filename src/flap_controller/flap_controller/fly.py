@@ -39,6 +39,7 @@ from flap_sim.orchestrator import (
     NodeProcess,
     prepare_own_environment,
     ros_environment,
+    stop_together,
     wait_until,
 )
 from flap_sim.ros_util import events_executor, stop_on_signals, until_answered
@@ -246,8 +247,10 @@ class Flight:
         self.get_params_client = node.create_client(GetParameters, '/sim/get_parameters')
 
     def _close(self) -> None:
-        for p in (self.controller, self.sim, self.recorder):
-            p.stop(timeout_s=10.0)
+        # the controller and the sim at once (neither's end waits on the other's), then the
+        # recorder, which must take every message they sent
+        stop_together([self.controller, self.sim], timeout_s=10.0)
+        self.recorder.stop(timeout_s=10.0)
         self.node.destroy_node()
         self.executor.shutdown()
         rclpy.try_shutdown(context=self.ctx)

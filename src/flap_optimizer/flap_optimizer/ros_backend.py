@@ -46,7 +46,7 @@ from flap_optimizer.core.backend import BackendUnavailable, Evaluated, cpu_count
 from flap_optimizer.core.runner import Interrupted
 from flap_optimizer.ros_environment import instance_environment
 from flap_sim.core.protocol import EvaluationProtocol
-from flap_sim.orchestrator import NodeProcess, wait_until
+from flap_sim.orchestrator import NodeProcess, stop_together, wait_until
 from flap_sim.ros_util import call_in_executor, probe_action
 
 LOG = logging.getLogger(__name__)
@@ -356,10 +356,9 @@ class RosBackend:
             self._replace(inst)
 
     def close(self) -> None:
-        """Stop the instances this backend started."""
+        """Stop the instances this backend started (at once: ``stop_together``)."""
+        stop_together([inst.process for inst in self.instances if inst.process is not None])
         for inst in self.instances:
-            if inst.process is not None:
-                inst.process.stop()
             self.node.destroy_client(inst.client)
 
 

@@ -223,21 +223,9 @@ class NodeProcess:
         return self.process is not None and self.process.poll() is None
 
     def stop(self, timeout_s: float = 5.0) -> int | None:
-        """Stop by SIGINT, then SIGTERM, then SIGKILL; return the exit code."""
-        if self.process is None:
-            return None
-        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-            if self.process.poll() is not None:
-                break
-            try:
-                self.process.send_signal(sig)
-            except ProcessLookupError:
-                break
-            try:
-                self.process.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                LOG.warning('%s (pid %d) ignored %s', self.name, self.process.pid, sig.name)
-        return self.process.wait()
+        """Stop by SIGINT, then SIGTERM, then SIGKILL (``timeout_s`` to exit after each);
+        return the exit code (None: never started)."""
+        return stop_together([self], timeout_s)[0]
 
     def kill(self) -> None:
         """SIGKILL at once (tests of crash recovery)."""
@@ -268,3 +256,25 @@ def wait_until(predicate, timeout_s: float, interval_s: float = 0.02) -> bool:  
         if time.monotonic() >= deadline:
             return False
         time.sleep(interval_s)
+
+
+def stop_together(nodes: Sequence[NodeProcess], timeout_s: float = 5.0) -> list[int | None]:
+    """Stop ``nodes`` as ``NodeProcess.stop`` does, all at once: each signal goes to every one
+    still running and they get ``timeout_s`` together to exit, so their shutdowns (a DDS
+    participant's teardown is about a second) overlap instead of adding up. Returns the exit
+    codes in order (None: never started)."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+        live = [(n.name, n.process) for n in nodes
+                if n.process is not None and n.process.poll() is None]
+        if not live:
+            break
+        for _, process in live:
+            with contextlib.suppress(ProcessLookupError):
+                process.send_signal(sig)
+        deadline = time.monotonic() + timeout_s
+        for name, process in live:
+            try:
+                process.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                LOG.warning('%s (pid %d) ignored %s', name, process.pid, sig.name)
+    return [None if n.process is None else n.process.wait() for n in nodes]
