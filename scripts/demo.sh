@@ -153,22 +153,44 @@ run_stage "$OUT/fly_closed" "$(stamp "$OUT/calibration/.stamp" <(echo "$SPEEDS c
   $FLAP fly --model "$CALIBRATED" --speeds "$SPEEDS" --closed-loop --jobs $FLY_JOBS \
     --out "$OUT/fly_closed"
 
-# 5. in-flight changes, open and closed loop
-run_stage "$OUT/transitions" "$(stamp "$OUT/calibration/.stamp" <(echo "$SCHEDULE"))" \
+# 5. in-flight changes, open and closed loop, and 5b. the memory effect: constant speed at
+#    10-20 m/s from level starts at 8, 11 and 16 m/s, in process (batch engine open loop, the
+#    phugoid loop on the step simulator closed loop). The three run side by side, each with its
+#    output in $OUT/<stage>.log shown when all are done (a schedule's flight waits on its nodes'
+#    starts and stops for about 40 % of its wall time; its bag is the same under load, since
+#    it flies in lockstep). The two schedules fly in two domains picked at once: two `flap fly`
+#    picking their own at the same moment could take the same one
+read -r D_OPEN D_CLOSED < <(.venv/bin/python -c \
+  'from flap_sim.orchestrator import pick_domains; print(*pick_domains(2))' 2>/dev/null \
+  || { d=$(( (RANDOM % 100) + 1 )); echo "$d $(( d + 1 ))"; })
+memory_stages() {
+  run_stage "$OUT/memory" "$(stamp "$OUT/calibration/.stamp" <(echo memory))" \
+    "memory effect: constant speed from 8, 11 and 16 m/s starts, open loop" \
+    $FLAP memory --model "$CALIBRATED" --out "$OUT/memory"
+  run_stage "$OUT/memory_closed" "$(stamp "$OUT/calibration/.stamp" <(echo memory closed))" \
+    "memory effect: the same, closed loop" \
+    $FLAP memory --model "$CALIBRATED" --closed-loop --jobs 2 --out "$OUT/memory_closed"
+}
+BG=(); LOGS=()
+side_by_side() { local log=$1; shift; "$@" >"$log" 2>&1 & BG+=($!); LOGS+=("$log"); }
+stage "side by side: in-flight speed changes open and closed loop, the memory effect"
+side_by_side "$OUT/transitions.log" run_stage "$OUT/transitions" \
+  "$(stamp "$OUT/calibration/.stamp" <(echo "$SCHEDULE"))" \
   "in-flight speed changes $SCHEDULE" \
-  $FLAP fly --model "$CALIBRATED" --schedule "$SCHEDULE" --out "$OUT/transitions"
-run_stage "$OUT/transitions_closed" "$(stamp "$OUT/calibration/.stamp" <(echo "$SCHEDULE closed"))" \
+  $FLAP fly --model "$CALIBRATED" --schedule "$SCHEDULE" --domain-id "$D_OPEN" \
+    --out "$OUT/transitions"
+side_by_side "$OUT/transitions_closed.log" run_stage "$OUT/transitions_closed" \
+  "$(stamp "$OUT/calibration/.stamp" <(echo "$SCHEDULE closed"))" \
   "in-flight speed changes $SCHEDULE, closed loop" \
-  $FLAP fly --model "$CALIBRATED" --schedule "$SCHEDULE" --closed-loop --out "$OUT/transitions_closed"
-
-# 5b. the memory effect: constant speed at 10-20 m/s from level starts at 8, 11 and 16 m/s, in
-#     process (batch engine open loop, the phugoid loop on the step simulator closed loop)
-run_stage "$OUT/memory" "$(stamp "$OUT/calibration/.stamp" <(echo memory))" \
-  "memory effect: constant speed from 8, 11 and 16 m/s starts, open loop" \
-  $FLAP memory --model "$CALIBRATED" --out "$OUT/memory"
-run_stage "$OUT/memory_closed" "$(stamp "$OUT/calibration/.stamp" <(echo memory closed))" \
-  "memory effect: the same, closed loop" \
-  $FLAP memory --model "$CALIBRATED" --closed-loop --jobs 2 --out "$OUT/memory_closed"
+  $FLAP fly --model "$CALIBRATED" --schedule "$SCHEDULE" --closed-loop --domain-id "$D_CLOSED" \
+    --out "$OUT/transitions_closed"
+side_by_side "$OUT/memory.log" memory_stages
+failed=0
+for i in "${!BG[@]}"; do
+  wait "${BG[$i]}" || failed=1
+  cat "${LOGS[$i]}"
+done
+[ $failed = 0 ] || { echo "a stage above failed (its log: ${LOGS[*]})" >&2; exit 1; }
 
 # 6. report
 stage "report"

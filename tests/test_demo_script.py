@@ -23,6 +23,8 @@ with open(os.environ['FAKE_FLAP_LOG'], 'a') as f:
     f.write(json.dumps(args) + '\n')
 out = Path(args[args.index('--out') + 1]) if '--out' in args else None
 cmd = args[0]
+if cmd == os.environ.get('FAKE_FLAP_FAIL'):
+    sys.exit(1)
 if cmd == 'optimize':
     runs = 3 if 'paper.yaml' in args[args.index('--config') + 1] else 1
     (out / 'experiment.json').write_text('{}')
@@ -46,7 +48,7 @@ elif cmd in ('families', 'analyze', 'calibrate') and out is not None:
 """
 
 
-def _run(tmp_path: Path, *args: str) -> list[list[str]]:
+def _run(tmp_path: Path, *args: str, fail: str = '') -> list[list[str]]:
     fake = tmp_path / 'flap'
     fake.write_text(f'#!{sys.executable}\n{FAKE}')
     fake.chmod(0o755)
@@ -54,10 +56,10 @@ def _run(tmp_path: Path, *args: str) -> list[list[str]]:
     log.write_text('')
     env = dict(os.environ, FLAP=str(fake), FAKE_FLAP_LOG=str(log),
                FLAP_OUT=str(tmp_path / 'out'), FLAP_PUBLISHED=str(tmp_path / 'pub'),
-               ROS_DOMAIN_ID='7')
+               ROS_DOMAIN_ID='7', FAKE_FLAP_FAIL=fail)
     done = subprocess.run(['bash', str(ROOT / 'scripts' / 'demo.sh'), *args], env=env,
                           capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    assert (done.returncode != 0) == bool(fail), done.stdout[-2000:] + done.stderr[-2000:]
     return [json.loads(line) for line in log.read_text().splitlines()]
 
 
@@ -116,6 +118,10 @@ def test_demo_mode_seeds_a_min_speed_run_with_the_families_and_skips_what_is_up_
     for stage in ('fly', 'fly_uncalibrated', 'fly_closed', 'transitions',
                   'transitions_closed', 'memory', 'memory_closed', 'front_check'):
         assert (tmp_path / 'out' / stage / '.stamp').is_file(), stage
+    # the two schedules fly side by side, in two domains picked at once
+    schedules = [c for c in calls if c[0] == 'fly' and '--schedule' in c]
+    assert len(schedules) == 2
+    assert len({c[c.index('--domain-id') + 1] for c in schedules}) == 2
     again = _run(tmp_path)  # every stage's inputs unchanged: only the report runs
     assert [c[0] for c in again] == ['report']
 
@@ -128,3 +134,15 @@ def test_a_new_model_from_the_analysis_reruns_the_stages_that_fly_it(tmp_path):
     again = [c[0] for c in _run(tmp_path)]
     assert again[:2] == ['calibrate', 'fly'] and 'baseline' not in again, again
     assert again.count('fly') == 5 and again.count('memory') == 2 and again[-1] == 'report'
+
+
+def test_a_failed_stage_beside_others_fails_the_pipeline_and_keeps_what_the_others_did(tmp_path):
+    """The memory stages run beside the two schedules: their failure stops the script before
+    the report, and the schedules' finished stages are kept (stamped, not flown again)."""
+    calls = _run(tmp_path, fail='memory')
+    assert 'report' not in [c[0] for c in calls]
+    for stage in ('transitions', 'transitions_closed'):
+        assert (tmp_path / 'out' / stage / '.stamp').is_file(), stage
+    assert not (tmp_path / 'out' / 'memory' / '.stamp').exists()
+    again = [c[0] for c in _run(tmp_path)]
+    assert again == ['memory', 'memory', 'report'], again

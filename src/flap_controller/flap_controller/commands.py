@@ -18,6 +18,10 @@ at T (on the step nearest it), is disturbed and resumes. A value out of range or
 [0, duration) is refused before any node starts. Each disturbed flight writes
 ``disturbances.json`` beside its bag (asked for, applied at, the sim's answer), and the speed
 table's note names them.
+
+``--domain-id N`` puts the flights in domains N, N+1, ... (one each) instead of a free block
+picked at random: two ``flap fly`` started at once (scripts/demo.sh flies its two schedules side
+by side) could otherwise pick the same one before either's nodes show in ``domains_in_use``.
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ from typing import TYPE_CHECKING
 
 from flap_controller.core import analysis
 from flap_controller.core.schedule import parse_schedule, parse_speeds
-from flap_sim.orchestrator import pick_domains
+from flap_sim.orchestrator import DOMAIN_RANGE, pick_domains
 
 if TYPE_CHECKING:
     from flap_controller.core.gait_model import AnyGaitModel
@@ -50,6 +54,19 @@ def cmd_fly(args: argparse.Namespace) -> int:
     except FlightsInterrupted as err:
         print(f'flap fly: {err}', file=sys.stderr)
         return EXIT_INTERRUPTED
+
+
+def flight_domains(n: int, first: int | None) -> list[int]:
+    """The ROS domains of ``n`` flights: ``first``, ``first + 1``, ... or, ``first`` None, a
+    free block at random (``pick_domains``); a block outside ``DOMAIN_RANGE`` is refused naming
+    ``--domain-id``."""
+    if first is None:
+        return pick_domains(n)
+    lo, hi = DOMAIN_RANGE
+    if not lo <= first <= hi - n + 1:
+        raise ValueError(f'--domain-id={first} outside the allowed range [{lo}, {hi - n + 1}] '
+                         f'for {n} flight{"s" if n > 1 else ""} (domains {lo}-{hi}, one each)')
+    return list(range(first, first + n))
 
 
 def _fly(args: argparse.Namespace) -> int:
@@ -78,7 +95,8 @@ def _fly(args: argparse.Namespace) -> int:
         steps = parse_schedule(args.schedule)
         duration = args.duration or steps[-1][0] + 20.0
         spec = FlightSpec(name='schedule', out_dir=out / 'flights' / 'schedule',
-                          schedule=steps, duration_s=duration, domain_id=pick_domains(1)[0],
+                          schedule=steps, duration_s=duration,
+                          domain_id=flight_domains(1, args.domain_id)[0],
                           **common)  # type: ignore[arg-type]
         bag = run_flights([spec], 1)[0]
         rc = analyze_schedule(bag, out, args.window, args.band, steps, duration, spec.note,
@@ -91,7 +109,8 @@ def _fly(args: argparse.Namespace) -> int:
     specs = [FlightSpec(name=f'v{v:g}', out_dir=out / 'flights' / f'v{v:g}',
                         schedule=[(0.0, v)], duration_s=duration, domain_id=d,
                         **common)  # type: ignore[arg-type]
-             for v, d in zip(speeds, pick_domains(len(speeds)), strict=True)]
+             for v, d in zip(speeds, flight_domains(len(speeds), args.domain_id),
+                             strict=True)]
     for spec in specs:
         note = steady_gap_note(gait_model, spec.schedule[0][1])
         if note:
@@ -175,6 +194,9 @@ def register_fly(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument('--band', type=float, default=0.05, help='settling band (fraction)')
     p.add_argument('--mode', choices=('lockstep', 'fast', 'realtime'), default='lockstep')
     p.add_argument('--jobs', type=int, default=2, help='flights in parallel')
+    p.add_argument('--domain-id', type=int, default=None,
+                   help='ROS domain of the first flight, the others the next ones (default: a '
+                        'free block at random)')
     p.add_argument('--initial-speed', type=float, default=11.0, help='initial level speed m/s')
     p.add_argument('--wall-timeout', type=float, default=900.0, help='per flight, s')
     p.add_argument('--sim-param', action='append', help='extra sim parameter NAME:=VALUE')

@@ -134,11 +134,10 @@ def test_a_bad_disturbance_is_refused_naming_the_field_and_the_range(tmp_path, t
         _disturbed(tmp_path, ['4:1', text])
 
 
-def test_flap_fly_refuses_a_bad_disturbance_before_any_node_starts(tmp_path, monkeypatch,
-                                                                  capsys):
+def _constant_model(tmp_path):
+    """A model.yaml that flies one gait at every speed (11-15 m/s)."""
     from flap_controller.core.gait_model import GaitModel, ParameterModel
     from flap_controller.core.gait_model_file import save_gait_model
-    from flap_pipeline.cli import main as flap_main
 
     genes = {'dihedral_amplitude_rad': 0.22, 'period_s': 0.26, 'inner_twist_offset_rad': 0.0,
              'inner_twist_amplitude_rad': 0.0, 'inner_twist_phase': 0.7,
@@ -148,6 +147,14 @@ def test_flap_fly_refuses_a_bad_disturbance_before_any_node_starts(tmp_path, mon
     model = tmp_path / 'model.yaml'
     save_gait_model(GaitModel((11.0, 15.0), {n: ParameterModel(0, (v,), units.get(n, 'rad'))
                                              for n, v in genes.items()}), model)
+    return model
+
+
+def test_flap_fly_refuses_a_bad_disturbance_before_any_node_starts(tmp_path, monkeypatch,
+                                                                  capsys):
+    from flap_pipeline.cli import main as flap_main
+
+    model = _constant_model(tmp_path)
 
     def no_flights(*args, **kwargs):
         raise AssertionError('nodes started')
@@ -164,3 +171,31 @@ def test_flap_fly_refuses_a_bad_disturbance_before_any_node_starts(tmp_path, mon
             (['--speeds', '13', '--disturb', '8:three'], "--disturb item '8:three'")):
         assert flap_main(base + extra) == 2, extra
         assert message in capsys.readouterr().err, extra
+
+
+def test_flap_fly_puts_its_flights_in_the_domains_asked_for(tmp_path, monkeypatch, capsys):
+    """``--domain-id N``: the flights fly in N, N+1, ...; a block that does not fit in 1-101 is
+    refused naming the option and its range, before any node starts."""
+    from flap_pipeline.cli import main as flap_main
+
+    model = _constant_model(tmp_path)
+    flown = []
+
+    def record(specs, jobs):
+        flown.append([s.domain_id for s in specs])
+        raise ValueError('recorded')  # no nodes: the command reports it and exits 2
+
+    monkeypatch.setattr(fly, 'run_flights', record)
+    base = ['fly', '--model', str(model), '--out', str(tmp_path / 'out')]
+    assert flap_main(base + ['--speeds', '11,13,15', '--domain-id', '40']) == 2
+    assert flap_main(base + ['--schedule', '0:11,5:13', '--domain-id', '101']) == 2
+    assert flown == [[40, 41, 42], [101]]
+    capsys.readouterr()
+    assert flap_main(base + ['--speeds', '11,13,15', '--domain-id', '100']) == 2
+    assert flap_main(base + ['--schedule', '0:11,5:13', '--domain-id', '0']) == 2
+    err = capsys.readouterr().err
+    assert '--domain-id=100 outside the allowed range [1, 99] for 3 flights' in err
+    assert '--domain-id=0 outside the allowed range [1, 101] for 1 flight ' in err
+    assert len(flown) == 2
+    assert flap_main(base + ['--speeds', '11,13']) == 2  # default: a block at random
+    assert len(flown[-1]) == 2 and flown[-1][1] == flown[-1][0] + 1
