@@ -16,10 +16,13 @@ OUT=${FLAP_OUT:-results/$MODE}
 CONFIG=src/flap_optimizer/config/$MODE.yaml
 FLAP=${FLAP:-.venv/bin/flap}  # overridable for tests/test_demo_script.py
 export ROS_AUTOMATIC_DISCOVERY_RANGE=${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
-# a domain no running process uses (flap_sim.orchestrator.pick_domains), else a random one
-ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(.venv/bin/python -c \
-  'from flap_sim.orchestrator import pick_domains; print(pick_domains(1)[0])' 2>/dev/null \
-  || echo $(( (RANDOM % 101) + 1 )))}
+# free_domains N: N consecutive ROS domains that no running process uses
+# (flap_sim.orchestrator.pick_domains), else N consecutive ones at random
+free_domains() {
+  .venv/bin/python -c "from flap_sim.orchestrator import pick_domains; print(*pick_domains($1))" \
+    2>/dev/null || { local d=$(( RANDOM % (102 - $1) + 1 )); seq -s ' ' "$d" $(( d + $1 - 1 )); }
+}
+ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(free_domains 1)}
 export ROS_DOMAIN_ID
 export ROS_LOG_DIR=${ROS_LOG_DIR:-$PWD/build/ros_log}
 export FASTRTPS_DEFAULT_PROFILES_FILE=${FASTRTPS_DEFAULT_PROFILES_FILE:-$PWD/src/flap_sim/config/fastdds_fast_discovery.xml}
@@ -160,9 +163,7 @@ run_stage "$OUT/fly_closed" "$(stamp "$OUT/calibration/.stamp" <(echo "$SPEEDS c
 #    starts and stops for about 40 % of its wall time; its bag is the same under load, since
 #    it flies in lockstep). The two schedules fly in two domains picked at once: two `flap fly`
 #    picking their own at the same moment could take the same one
-read -r D_OPEN D_CLOSED < <(.venv/bin/python -c \
-  'from flap_sim.orchestrator import pick_domains; print(*pick_domains(2))' 2>/dev/null \
-  || { d=$(( (RANDOM % 100) + 1 )); echo "$d $(( d + 1 ))"; })
+read -r D_OPEN D_CLOSED < <(free_domains 2)
 memory_stages() {
   run_stage "$OUT/memory" "$(stamp "$OUT/calibration/.stamp" <(echo memory))" \
     "memory effect: constant speed from 8, 11 and 16 m/s starts, open loop" \

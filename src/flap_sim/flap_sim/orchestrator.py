@@ -259,10 +259,10 @@ def wait_until(predicate, timeout_s: float, interval_s: float = 0.02) -> bool:  
 
 
 def stop_together(nodes: Sequence[NodeProcess], timeout_s: float = 5.0) -> list[int | None]:
-    """Stop ``nodes`` as ``NodeProcess.stop`` does, all at once: each signal goes to every one
-    still running and they get ``timeout_s`` together to exit, so their shutdowns (a DDS
-    participant's teardown is about a second) overlap instead of adding up. Returns the exit
-    codes in order (None: never started)."""
+    """Stop ``nodes`` all at once: SIGINT, then SIGTERM, then SIGKILL, each signal to every one
+    still running, with ``timeout_s`` for them together to exit after it, so that their
+    shutdowns (a DDS participant's teardown is about a second) overlap instead of adding up.
+    Returns the exit codes in order (None: never started)."""
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
         live = [(n.name, n.process) for n in nodes
                 if n.process is not None and n.process.poll() is None]

@@ -73,6 +73,8 @@ def _stamp_s(stamp: Any) -> float:
 
 
 STATE_TYPE = 'flap_msgs/msg/FlightState'
+#: the sim's state topic, whose stamps ``flap fly`` checks for gaps
+STATE_TOPIC = '/flight_state'
 ODOM_TYPE = 'nav_msgs/msg/Odometry'
 
 
@@ -84,9 +86,8 @@ def load_flight(path: str | Path) -> FlightSeries:
     return series
 
 
-def read_flight(path: str | Path, stamps_topic: str = '/flight_state'
-                ) -> tuple[np.ndarray, FlightSeries | None]:
-    """One read of a flight bag: the header stamps of every FlightState on ``stamps_topic``
+def read_flight(path: str | Path) -> tuple[np.ndarray, FlightSeries | None]:
+    """One read of a flight bag: the header stamps of every FlightState on ``STATE_TOPIC``
     (whatever its status: what ``stamp_gaps`` checks), and the series ``load_flight`` returns
     (None when there are fewer than two samples to analyse).
 
@@ -104,7 +105,7 @@ def read_flight(path: str | Path, stamps_topic: str = '/flight_state'
     for topic, msgtype, t_ns, msg in read_messages(path, wanted):
         if msgtype == STATE_TYPE:
             t = _stamp_s(msg.header.stamp)
-            if topic == stamps_topic:
+            if topic == STATE_TOPIC:
                 stamps.append(t)
             if int(msg.status) == 0:
                 states.append((t, msg.x, msg.z, msg.vx))
