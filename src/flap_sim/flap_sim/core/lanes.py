@@ -11,7 +11,15 @@ cast to float32 and ``vm.atan2_f32``/``exp_f32`` as arguments (numba inlines a f
 to an inline function, and the loop still vectorizes). Each worker keeps one flat work array
 ``W`` of ``N_ROWS`` rows x ``LANES`` lanes (lane = individual, innermost and contiguous; every
 row offset a compile-time constant) and runs each piece of a stage as a loop over the lanes,
-which LLVM vectorizes. libm's atan2/exp/sin/cos would stop it, so ``vecmath`` replaces them
+which LLVM vectorizes. An RK4 step is a loop over its four stages around one inlined copy of
+``_derivs`` and one of ``_kin`` (numba's inlining, mostly copying IR, was most of the compile: a
+cold warm-up took 106-124 s with four copies of each, 49-58 s so, host E), every stage reading
+the same rows: its state from R_YT (the first stage's copied there), its kinematics from R_K
+(recomputed in place for t + dt/2 and for t + dt, which is then the next step's start), its
+derivative into R_KD, added to the stages' weighted sum R_KS in the order of the RK4 formula, so
+the bits are those of four copies. A stage-dependent row (the kinematics' R_KB/R_KC of one
+variant) cost 20-25 % of the speed (probably LLVM's alias checks on rows it cannot tell apart;
+not profiled). libm's atan2/exp/sin/cos would stop the vectorizing, so ``vecmath`` replaces them
 (about one ulp from libm: batch and reference still agree to ~1e-12, far inside the 1e-9 gate).
 Lanes have their own step counter: a lane whose individual finishes (guard trip or end of the
 protocol) is refilled at once from a queue the workers share, so early failures cost nothing
@@ -143,7 +151,7 @@ L = LANES
 R_G = 0  # 8 genes
 R_Y = 8  # state (6)
 R_YT = 14  # stage state (6)
-R_K1, R_K2, R_K3, R_K4 = 20, 26, 32, 38  # stage derivatives (6 each)
+R_KD, R_KS = 20, 26  # a stage's derivative, the weighted sum of the stages' (6 each)
 R_ACC = 44  # body accelerations of the last stage (3)
 R_T = 47  # time at which _kin evaluates
 R_U, R_W, R_CTH, R_STH = 48, 49, 50, 51
@@ -151,14 +159,12 @@ R_PAN = 52  # per panel: a_c, b_c, a_n, b_n (8)
 R_SUM = 60  # per panel: sum f_c, f_n, s f_c, s f_n (8)
 R_PPOS, R_PNET, R_TDI = 68, 69, 70
 R_TQ = 71  # per panel mass-point torque about r0 (6)
-R_KA = 80  # kinematics at t, t + dt/2, t + dt and a scratch set for refills
-R_KB = R_KA + K_SIZE
-R_KC = R_KB + K_SIZE
-R_KN = R_KC + K_SIZE
+R_K = 80  # kinematics at the time of the RK4 stage (t, t + dt/2, t + dt)
+R_KN = R_K + K_SIZE  # a scratch set for refills
 R_F = R_KN + K_SIZE  # stage scratch: f_x, f_z, m_y, wing C_L, m g_x, m g_z, m_y(g) (7)
 N_ROWS = R_F + 7
 # what a step carries to the next: genes and state (rows R_G..R_Y + 6) and the kinematics at the
-# lane's time (R_KA); every other row is rewritten before it is read
+# lane's time (R_K); every other row is rewritten before it is read
 N_PARK = R_Y + 6 + K_SIZE
 
 #: Steps a lane flies an individual before it lets a waiting one in (1 s of flight at 5 ms).
@@ -452,7 +458,7 @@ def _panel_torque(W, k, ln, mom, x_qc, thd, thdd, ax_b, az_b, gx, gz, esy, esz):
     A point at (s, xi) has arm s e_s - xi c_hat and force m (f0 + s fs + xi fx), so the sum
     is e_s x (sum m s f) - c_hat x (sum m xi f), from the panel's mass moments.
     """
-    kb = R_KA
+    kb = R_K
     b = (kb + k * P_SIZE) * L + ln
     cx, cy, cz = W[b + P_CX * L], W[b + P_CY * L], W[b + P_CZ * L]
     edx, edz = W[b + P_ESDX * L], W[b + P_ESDZ * L]
@@ -482,7 +488,7 @@ def _panel_torque(W, k, ln, mom, x_qc, thd, thdd, ax_b, az_b, gx, gz, esy, esz):
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
 def _joint_power(W, cst, mom):  # noqa: ANN001, ANN202
-    """(positive, net) joint power at rows R_Y / R_KA right after their ``_derivs`` (which
+    """(positive, net) joint power at rows R_Y / R_K right after their ``_derivs`` (which
     left the panel force sums in R_SUM), into R_PPOS / R_PNET.
 
     The aerodynamic torque about the DI axis, sum over strips of s (f_n c - f_c n)_x, is taken
@@ -490,7 +496,7 @@ def _joint_power(W, cst, mom):  # noqa: ANN001, ANN202
     """
     g = cst[C_G]
     x_qc = cst[C_XQC]
-    kb = R_KA
+    kb = R_K
     for ln in range(L):
         thd = W[(R_Y + 5) * L + ln]
         gx, gz = -g * W[R_STH * L + ln], -g * W[R_CTH * L + ln]
@@ -581,7 +587,7 @@ def _park(W, rec, ln, ind, steps, park, park_steps, raw):  # noqa: ANN001, ANN20
     for m in range(R_Y + 6):
         park[ind, m] = W[m * L + ln]
     for m in range(K_SIZE):
-        park[ind, R_Y + 6 + m] = W[(R_KA + m) * L + ln]
+        park[ind, R_Y + 6 + m] = W[(R_K + m) * L + ln]
     for m in range(RAW_SIZE):
         raw[ind, m] = rec[ln, m]
     park_steps[ind] = steps[ln]
@@ -593,7 +599,7 @@ def _resume(W, rec, ln, ind, steps, park, park_steps, raw):  # noqa: ANN001, ANN
     for m in range(R_Y + 6):
         W[m * L + ln] = park[ind, m]
     for m in range(K_SIZE):
-        W[(R_KA + m) * L + ln] = park[ind, R_Y + 6 + m]
+        W[(R_K + m) * L + ln] = park[ind, R_Y + 6 + m]
     for m in range(RAW_SIZE):
         rec[ln, m] = raw[ind, m]
     steps[ln] = park_steps[ind]
@@ -615,7 +621,7 @@ def _run_worker(ring, ctl, park, park_steps, genes, theta0, speed0, n_steps_arr,
     lane_ind = np.full(L, -1, dtype=np.int64)
     steps = np.zeros(L, dtype=np.int64)
     sliced = np.zeros(L, dtype=np.int64)  # steps since the lane took its individual
-    fresh = np.zeros(L, dtype=np.bool_)
+    fresh = np.ones(L, dtype=np.bool_)  # lanes whose kinematics at t = 0 are to be computed
     for ln in range(L):  # idle lanes fly a harmless gait that is never recorded
         W[(R_G + 1) * L + ln] = 0.5
         W[(R_Y + 2) * L + ln], W[(R_Y + 3) * L + ln] = theta0, speed0
@@ -626,33 +632,45 @@ def _run_worker(ring, ctl, park, park_steps, genes, theta0, speed0, n_steps_arr,
             _load(W, rec, ln, nxt, genes, theta0, speed0, n_steps_arr, k_ws_arr)
             lane_ind[ln] = nxt
             live += 1
-    _kin(W, R_KA, cst, mom)
     half = 0.5 * dt
     sixth = dt / 6.0
+    refill = True  # every lane starts at t = 0
     while live > 0:
-        for ln in range(L):
-            W[R_T * L + ln] = steps[ln] * dt + half
-        _kin(W, R_KB, cst, mom)
-        for ln in range(L):
-            W[R_T * L + ln] = steps[ln] * dt + dt
-        _kin(W, R_KC, cst, mom)
-        _derivs(W, R_Y, R_KA, R_K1, cst, st_s, st_w, n_in, cos_it, sin_it, single, S, D)
-        _joint_power(W, cst, mom)
-        _stage_state(W, R_K1, half)
-        _derivs(W, R_YT, R_KB, R_K2, cst, st_s, st_w, n_in, cos_it, sin_it, single, S, D)
-        _stage_state(W, R_K2, half)
-        _derivs(W, R_YT, R_KB, R_K3, cst, st_s, st_w, n_in, cos_it, sin_it, single, S, D)
-        _stage_state(W, R_K3, dt)
-        _derivs(W, R_YT, R_KC, R_K4, cst, st_s, st_w, n_in, cos_it, sin_it, single, S, D)
-        for m in range(6):
+        if refill:  # kinematics at t = 0 for the new lanes only (scratch set, then copied)
             for ln in range(L):
-                W[(R_YT + m) * L + ln] = W[(R_Y + m) * L + ln] + sixth * (
-                    W[(R_K1 + m) * L + ln] + 2.0 * W[(R_K2 + m) * L + ln]
-                    + 2.0 * W[(R_K3 + m) * L + ln] + W[(R_K4 + m) * L + ln])
-        for r in range(K_SIZE):  # the end of this step is the start of the next
+                W[R_T * L + ln] = 0.0
+            _kin(W, R_KN, cst, mom)
             for ln in range(L):
-                W[(R_KA + r) * L + ln] = W[(R_KC + r) * L + ln]
-        refill = False
+                if fresh[ln]:
+                    for r in range(K_SIZE):
+                        W[(R_K + r) * L + ln] = W[(R_KN + r) * L + ln]
+                    fresh[ln] = False
+            refill = False
+        for m in range(6):  # the first stage reads its state from the stage rows too
+            for ln in range(L):
+                W[(R_YT + m) * L + ln] = W[(R_Y + m) * L + ln]
+        for stage in range(4):  # RK4 (one inlined copy of _derivs: see the module docstring)
+            if stage == 1 or stage == 3:  # R_K: the kinematics at t + dt/2, then at t + dt
+                h = half if stage == 1 else dt
+                for ln in range(L):
+                    W[R_T * L + ln] = steps[ln] * dt + h
+                _kin(W, R_K, cst, mom)
+            _derivs(W, R_YT, R_K, R_KD, cst, st_s, st_w, n_in, cos_it, sin_it, single, S, D)
+            if stage == 0:
+                _joint_power(W, cst, mom)
+                for m in range(6):
+                    for ln in range(L):
+                        W[(R_KS + m) * L + ln] = W[(R_KD + m) * L + ln]
+            else:  # k1 + 2 k2 + 2 k3 + k4, added in that order
+                wk = 2.0 if stage < 3 else 1.0
+                for m in range(6):
+                    for ln in range(L):
+                        W[(R_KS + m) * L + ln] += wk * W[(R_KD + m) * L + ln]
+            if stage < 3:
+                _stage_state(W, R_KD, half if stage < 2 else dt)
+        for m in range(6):  # R_K now holds the kinematics at the end of the step
+            for ln in range(L):
+                W[(R_YT + m) * L + ln] = W[(R_Y + m) * L + ln] + sixth * W[(R_KS + m) * L + ln]
         for ln in range(L):
             ind = lane_ind[ln]
             if ind < 0:
@@ -715,15 +733,6 @@ def _run_worker(ring, ctl, park, park_steps, genes, theta0, speed0, n_steps_arr,
                     refill = True
                 else:
                     _resume(W, rec, ln, nxt, steps, park, park_steps, raw)
-        if refill:  # kinematics at t = 0 for the new lanes only (scratch set, then copied)
-            for ln in range(L):
-                W[R_T * L + ln] = 0.0
-            _kin(W, R_KN, cst, mom)
-            for ln in range(L):
-                if fresh[ln]:
-                    for r in range(K_SIZE):
-                        W[(R_KA + r) * L + ln] = W[(R_KN + r) * L + ln]
-                    fresh[ln] = False
 
 
 @numba.njit(cache=True, parallel=True, nogil=True, error_model='numpy')
