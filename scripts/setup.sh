@@ -29,7 +29,7 @@ fi
 # do it once here, after a core change, rather than in several node processes at once.
 # numba checks only the source file of the function it cached, not the files it inlined from
 # (kernel_physics.py, kernel_layout.py, vecmath.py), so after any core change the whole cache
-# is dropped and rebuilt. The compile (one core, about two minutes) is the longest step, so it
+# is dropped and rebuilt. The compile (one core, about a minute) is the longest step, so it
 # starts as soon as the few packages flap_sim.core imports are in (from the same pins, imported
 # from the source tree), and the other packages, the editable installs and cmake's flap_msgs
 # follow on the other core: none of them is needed by the compile or changes what it imports.
@@ -48,7 +48,7 @@ if [ "$(cat "$VENV/.flap-kernels" 2>/dev/null)" != "$kernels" ]; then
   if [ -n "$need_req" ] && [ -n "$pins" ]; then
     "$VENV/bin/python" -m pip install -q --disable-pip-version-check $pins
   fi
-  say 'compiling the simulator kernels (numba; about two minutes, then cached; log build/warmup.log)'
+  say 'compiling the simulator kernels (numba; about a minute, then cached; log build/warmup.log)'
   find src/flap_sim/flap_sim/core -name '*.nbi' -delete -o -name '*.nbc' -delete
   PYTHONPATH="$ROOT/src/flap_sim${PYTHONPATH:+:$PYTHONPATH}" \
     "$VENV/bin/python" -m flap_sim.core.warmup >build/warmup.log 2>&1 &

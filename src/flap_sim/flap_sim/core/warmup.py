@@ -1,7 +1,7 @@
 """Compile (or load from numba's on-disk cache) every simulator kernel once, ahead of use.
 
-The lane kernel takes minutes to compile on a cold cache; ``scripts/setup.sh`` runs this after
-a source change so that the first evaluation, the sim node and parallel test processes all
+The lane kernel takes about a minute to compile on a cold cache; ``scripts/setup.sh`` runs this
+after a source change so that the first evaluation, the sim node and parallel test processes all
 start from the cache instead of compiling at the same time. Every entry point a process uses
 must be here (the sim node flies ``step_staged``), and every process must compile for the same
 CPU features (``cpu_target``), or the first use compiles anyway.
