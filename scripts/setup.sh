@@ -29,10 +29,11 @@ fi
 # do it once here, after a core change, rather than in several node processes at once.
 # numba checks only the source file of the function it cached, not the files it inlined from
 # (kernel_physics.py, kernel_layout.py, vecmath.py), so after any core change the whole cache
-# is dropped and rebuilt. The compile (one core, about a minute) is the longest step, so it
-# starts as soon as the few packages flap_sim.core imports are in (from the same pins, imported
-# from the source tree), and the other packages, the editable installs and cmake's flap_msgs
-# follow on the other core: none of them is needed by the compile or changes what it imports.
+# is dropped and rebuilt. The compile (one core, about a minute, as long as cmake) needs no
+# ROS, so it starts as soon as the few packages flap_sim.core imports are in (from the same
+# pins, imported from the source tree), and the other packages, the editable installs and
+# cmake's flap_msgs follow beside it: none of them is needed by the compile or changes what it
+# imports.
 kernels=$(stamp src/flap_sim/flap_sim/core/*.py)
 warm_pid=
 s=$(stamp requirements.lock)
@@ -69,8 +70,9 @@ if [ "$(cat "$VENV/.flap-packages" 2>/dev/null)" != "$s" ]; then
   echo "$s" > "$VENV/.flap-packages"
 fi
 msgs=src/flap_msgs
+# every core, even beside the compile: since the compile takes about a minute, cmake is the
+# longer path (docs/benchmarks.md, "Compile time")
 jobs=$(nproc)
-[ -n "$warm_pid" ] && [ "$jobs" -gt 1 ] && jobs=$((jobs - 1))  # a core is compiling the kernels
 s=$(stamp $msgs/CMakeLists.txt $msgs/package.xml $(find $msgs/msg $msgs/srv $msgs/action -type f | sort))
 if [ "$(cat "$VENV/.flap-msgs" 2>/dev/null)" != "$s" ]; then
   say 'building flap_msgs into the venv (cmake, about 30-60 s)'
