@@ -1,6 +1,7 @@
 """Wings-fixed glide, lift and stall anchors of docs/physics.md (checked first)."""
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -10,7 +11,8 @@ from flap_sim.core.aircraft import Aircraft
 from flap_sim.core.batch import evaluate_batch
 from flap_sim.core.dynamics import evaluate_loads, model_params
 from flap_sim.core.protocol import EvaluationProtocol
-from flap_sim.core.trim import glide_trim, trim_speed
+from flap_sim.core.simulator import initial_alpha_rad
+from flap_sim.core.trim import NoGlideTrim, glide_trim, trim_speed
 
 AC = Aircraft()
 ZERO = np.zeros(3)
@@ -83,3 +85,49 @@ def test_polar_is_continuous():
     alphas = np.radians(np.linspace(-90.0, 90.0, 20001))
     cl = np.array([_cl(a) for a in alphas])
     assert np.max(np.abs(np.diff(cl))) < 0.01
+
+
+def _force_residual(v: float, alpha: float, gamma: float) -> float:
+    state = np.array([0.0, 0.0, gamma + alpha, v * math.cos(gamma), v * math.sin(gamma), 0.0])
+    loads = evaluate_loads(0.0, state, (ZERO, ZERO, ZERO), model_params(AC),
+                           with_joint_loads=False)
+    return float(np.max(np.abs(loads.accel_body[:2])))
+
+
+def test_every_glide_trim_is_an_attached_balanced_glide_without_a_solver_warning():
+    """6.75-40 m/s: the forces balance, on the attached-flow branch (angle of attack below the
+    stall, flight path between level and vertical), and fsolve's spurious 'not making good
+    progress' (13.25, 17.75, 20 m/s, solved to 1e-15) no longer warns. The usual start gave a
+    flight path beyond the vertical at 40 m/s."""
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        for v in [*np.arange(6.75, 40.01, 0.5), 13.25, 17.75, 20.0, 40.0]:
+            trim = glide_trim(float(v))
+            assert _force_residual(float(v), trim.alpha_rad, trim.flight_path_rad) < 1e-9, v
+            assert trim.alpha_rad < AC.stall_angle_rad, v
+            assert -0.5 * math.pi < trim.flight_path_rad < 0.0, v
+    assert glide_trim(40.0).flight_path_rad == pytest.approx(-1.2647, abs=1e-3)
+
+
+@pytest.mark.parametrize('speed', [3.0, 4.0, 5.0, 6.0, 6.5, 41.0])
+def test_no_glide_trim_below_the_stall_or_beyond_the_terminal_dive(speed):
+    """Where no attached glide balances the forces the solver's last iterate was returned (a
+    90 deg nose-up attitude at 3-4 m/s, a 62 deg deep stall at 5 m/s): now an error naming the
+    speed and the edge, which carries the trim there."""
+    with pytest.raises(NoGlideTrim, match=rf'at {speed:g} m/s: (below the stall|beyond the '
+                       r'terminal dive), whose edge is \d+\.\d\d m/s') as err:
+        glide_trim(speed)
+    edge = err.value.limit
+    assert (6.5 < edge.speed_mps < 6.8) if speed < 11.0 else (40.0 < edge.speed_mps < 42.0)
+    assert _force_residual(edge.speed_mps, edge.alpha_rad, edge.flight_path_rad) < 1e-9
+    assert edge.alpha_rad < AC.stall_angle_rad
+
+
+def test_a_start_below_the_stall_takes_the_attitude_of_the_stall_edge():
+    """The protocol's start (and a sim reset) below the stall: the edge glide's angle of attack,
+    the same for every such speed, under the stall angle (was 90 deg at 4 m/s)."""
+    edge = initial_alpha_rad(AC, 6.64)
+    for v in (3.0, 4.0, 5.0, 6.0):
+        assert initial_alpha_rad(AC, v) == edge
+    assert 0.15 < edge < AC.stall_angle_rad
+    assert initial_alpha_rad(AC, 11.0) == glide_trim(11.0).alpha_rad

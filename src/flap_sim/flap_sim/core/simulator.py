@@ -39,7 +39,7 @@ from flap_sim.core.step_kernel import (
     sim_fly_staged,
     sim_fly_streamed,
 )
-from flap_sim.core.trim import glide_trim
+from flap_sim.core.trim import NoGlideTrim, glide_trim
 
 Joints = tuple[np.ndarray, np.ndarray, np.ndarray]
 ENGINES = ('numba', 'reference')
@@ -51,10 +51,17 @@ DISTURBANCE_RANGES: dict[str, tuple[float, float]] = {
 
 @lru_cache(maxsize=32)
 def initial_alpha_rad(aircraft: Aircraft, speed_mps: float) -> float:
-    """Glide-trim body angle of attack at ``speed_mps`` (computed, cached; 0 in vacuum)."""
+    """Glide-trim body angle of attack at ``speed_mps`` (computed, cached; 0 in vacuum).
+
+    Below the stall (or beyond the terminal dive) no wings-fixed glide exists: the start takes
+    the angle of attack of the glide at that edge (below the stall the largest lift an attached
+    glide has), so a slow start sinks, as it would."""
     if aircraft.air_density_kgpm3 <= 0.0:
         return 0.0
-    return glide_trim(speed_mps, aircraft).alpha_rad
+    try:
+        return glide_trim(speed_mps, aircraft).alpha_rad
+    except NoGlideTrim as edge:
+        return edge.limit.alpha_rad
 
 
 def initial_state(aircraft: Aircraft, speed_mps: float) -> np.ndarray:
