@@ -1,5 +1,6 @@
 """Wings-fixed glide, lift and stall anchors of docs/physics.md (checked first)."""
 
+import dataclasses
 import math
 import warnings
 
@@ -131,3 +132,10 @@ def test_a_start_below_the_stall_takes_the_attitude_of_the_stall_edge():
         assert initial_alpha_rad(AC, v) == edge
     assert 0.15 < edge < AC.stall_angle_rad
     assert initial_alpha_rad(AC, 11.0) == glide_trim(11.0).alpha_rad
+
+
+def test_no_tail_trimmed_glide_is_an_error_not_the_solvers_last_iterate():
+    """A tail incidence of 0.1 rad (allowed: +-0.3) leaves no speed where the pitching moment
+    balances too; fsolve's last iterate (6.1 m/s, no glide there) was passed on."""
+    with pytest.raises(RuntimeError, match='no tail-trimmed wings-fixed glide'):
+        trim_speed(dataclasses.replace(AC, tail_incidence_rad=0.1))

@@ -142,5 +142,9 @@ def trim_speed(aircraft: Aircraft | None = None) -> GlideTrim:
                                params, with_joint_loads=False)
         return loads.accel_body
 
-    speed, _, _ = fsolve(residual, np.array([11.0, 0.05, -0.08]), xtol=1e-13)
-    return glide_trim(float(speed), aircraft)
+    x, info, _, _ = fsolve(residual, np.array([11.0, 0.05, -0.08]), xtol=1e-13,
+                           full_output=True)
+    if not np.max(np.abs(info['fvec'])) <= TRIM_TOLERANCE:
+        raise RuntimeError('no tail-trimmed wings-fixed glide found from 11 m/s: check the '
+                           'aircraft parameters (tail incidence, centre of gravity)')
+    return glide_trim(float(x[0]), aircraft)
