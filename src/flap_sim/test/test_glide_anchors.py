@@ -139,3 +139,14 @@ def test_no_tail_trimmed_glide_is_an_error_not_the_solvers_last_iterate():
     balances too; fsolve's last iterate (6.1 m/s, no glide there) was passed on."""
     with pytest.raises(RuntimeError, match='no tail-trimmed wings-fixed glide'):
         trim_speed(dataclasses.replace(AC, tail_incidence_rad=0.1))
+
+
+def test_the_stall_edge_of_a_heavier_aircraft_scales_with_the_root_of_its_mass():
+    """Three times the mass: the edge at sqrt(3) x 6.65 m/s, found from the nearest speed that
+    has a trim (11 m/s, the walk's start before, has none for this aircraft)."""
+    heavy = dataclasses.replace(AC, mass_kg=3.0 * AC.mass_kg)
+    with pytest.raises(NoGlideTrim, match='below the stall') as err:
+        glide_trim(11.0, heavy)
+    light_edge = glide_trim(6.65).speed_mps
+    assert err.value.limit.speed_mps == pytest.approx(math.sqrt(3.0) * light_edge, abs=0.05)
+    assert initial_alpha_rad(heavy, 11.0) == err.value.limit.alpha_rad

@@ -7,10 +7,11 @@ reference aircraft: no attached-flow angle gives lift enough below it) and the t
 deep stall (5-6 m/s: 38-62 deg angle of attack, as steep a descent) and, at 40 m/s, a flight
 path beyond the vertical; and from 3-4.5 and 6.25-6.6 m/s it ended away from any balance. Each
 of those was returned as the trim. Now a solution off the branch or away from a balance is
-walked to from 11 m/s in small speed steps instead, and where the walk meets the branch's edge
-``glide_trim`` raises ``NoGlideTrim`` (carrying the trim at the edge). Convergence is judged by
-the residual: ``fsolve``'s own status also flags solutions it has found to 1e-15 when its 1e-13
-step tolerance cannot be met (13.25, 17.75 and 20 m/s warned "not making good progress").
+walked to in small speed steps from the nearest whole speed the solver does reach instead, and
+where the walk meets the branch's edge ``glide_trim`` raises ``NoGlideTrim`` (carrying the trim
+at the edge). Convergence is judged by the residual: ``fsolve``'s own status also flags
+solutions it has found to 1e-15 when its 1e-13 step tolerance cannot be met (13.25, 17.75 and
+20 m/s warned "not making good progress").
 """
 
 from __future__ import annotations
@@ -59,9 +60,10 @@ class NoGlideTrim(ValueError):
 
 #: Largest force-balance residual (m/s^2, both body axes) a trim is accepted with.
 TRIM_TOLERANCE = 1e-9
-#: The solver's start, and the speed a walk to a speed it does not reach from there starts at.
+#: The solver's start, and the whole speeds a walk to a speed it does not reach from there may
+#: start at (the nearest one it reaches).
 _GUESS = np.array([0.05, -0.08])
-_WALK_FROM_MPS = 11.0
+_WALK_FROM_MPS = (3.0, 40.0)
 _WALK_STEP_MPS = 0.25
 _EDGE_MPS = 0.01
 
@@ -86,13 +88,21 @@ def _solve(speed_mps: float, guess: np.ndarray, params: ModelParams, stall_rad: 
 
 def _walk(speed_mps: float, params: ModelParams, stall_rad: float
           ) -> tuple[float, np.ndarray, float | None]:
-    """Walk the trim from ``_WALK_FROM_MPS`` toward ``speed_mps``, each step started from the
-    last solution: (the speed reached, its (alpha, gamma), the first speed that failed or None).
-    A failed step is halved until the edge is known to ``_EDGE_MPS``."""
-    at, x = _WALK_FROM_MPS, _solve(_WALK_FROM_MPS, _GUESS, params, stall_rad)
-    if x is None:
-        raise RuntimeError(f'no wings-fixed glide trim at {_WALK_FROM_MPS:g} m/s, where the '
-                           'walk to other speeds starts: check the aircraft parameters')
+    """Walk the trim toward ``speed_mps`` from the nearest whole speed the solver reaches from
+    its usual guess, each step started from the last solution: (the speed reached, its (alpha,
+    gamma), the first speed that failed or None). A failed step is halved until the edge is
+    known to ``_EDGE_MPS``."""
+    starts = sorted(np.arange(_WALK_FROM_MPS[0], _WALK_FROM_MPS[1] + 0.5, 1.0),
+                    key=lambda v: (abs(v - speed_mps), v))
+    for at in starts:
+        x = _solve(float(at), _GUESS, params, stall_rad)
+        if x is not None:
+            break
+    else:
+        raise RuntimeError(f'no wings-fixed glide trim at any whole speed from '
+                           f'{_WALK_FROM_MPS[0]:g} to {_WALK_FROM_MPS[1]:g} m/s: check the '
+                           'aircraft parameters')
+    at = float(at)
     step = math.copysign(_WALK_STEP_MPS, speed_mps - at)
     failed = None
     while at != speed_mps and abs(step) >= _EDGE_MPS / 2:
