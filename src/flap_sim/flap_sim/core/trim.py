@@ -87,11 +87,11 @@ def _solve(speed_mps: float, guess: np.ndarray, params: ModelParams, stall_rad: 
 
 
 def _walk(speed_mps: float, params: ModelParams, stall_rad: float
-          ) -> tuple[float, np.ndarray, float | None]:
+          ) -> tuple[float, np.ndarray]:
     """Walk the trim toward ``speed_mps`` from the nearest whole speed the solver reaches from
     its usual guess, each step started from the last solution: (the speed reached, its (alpha,
-    gamma), the first speed that failed or None). A failed step is halved until the edge is
-    known to ``_EDGE_MPS``."""
+    gamma)), short of ``speed_mps`` where the branch ends. A failed step is halved until the
+    edge is known to ``_EDGE_MPS``."""
     starts = sorted(np.arange(_WALK_FROM_MPS[0], _WALK_FROM_MPS[1] + 0.5, 1.0),
                     key=lambda v: (abs(v - speed_mps), v))
     for at in starts:
@@ -104,17 +104,16 @@ def _walk(speed_mps: float, params: ModelParams, stall_rad: float
                            'aircraft parameters')
     at = float(at)
     step = math.copysign(_WALK_STEP_MPS, speed_mps - at)
-    failed = None
     while at != speed_mps and abs(step) >= _EDGE_MPS / 2:
         nxt = speed_mps if abs(speed_mps - at) <= abs(step) else at + step
         y = _solve(nxt, x, params, stall_rad)
         if y is None:
-            failed, step = nxt, step / 2.0
+            step /= 2.0
             if abs(nxt - at) <= _EDGE_MPS:
                 break
             continue
         at, x = nxt, y
-    return at, x, (None if at == speed_mps else failed)
+    return at, x
 
 
 def _trim_from(speed_mps: float, alpha: float, gamma: float, params: ModelParams) -> GlideTrim:
@@ -137,8 +136,8 @@ def glide_trim(speed_mps: float = 11.0, aircraft: Aircraft | None = None) -> Gli
     params, stall = model_params(aircraft), aircraft.stall_angle_rad
     x = _solve(speed_mps, _GUESS, params, stall)
     if x is None:
-        at, x, failed = _walk(speed_mps, params, stall)
-        if failed is not None:
+        at, x = _walk(speed_mps, params, stall)
+        if at != speed_mps:
             raise NoGlideTrim(speed_mps, _trim_from(at, x[0], x[1], params))
     return _trim_from(speed_mps, x[0], x[1], params)
 
