@@ -194,7 +194,12 @@ def test_streams_and_switches_in_sim_time(controller, mode):
                 sim.speed_pub.publish(sim.Float64(data=20.0))
 
         rate = None if mode == 'lockstep' else 5.0
-        assert sim.run_until(4.0, 40.0, rate=rate, on_step=on_step), \
+        # the gait report is published once the controller's clock reaches the switch, which
+        # fast mode places after the 2 s horizon already streamed (3.2 s when the command is
+        # read at 1.0 s): the fake sim runs to 6 s there, so a controller a few hundred ms of
+        # wall time late in reading the command (a loaded CI host) still switches in the run
+        t_end = 4.0 if mode == 'lockstep' else 6.0
+        assert sim.run_until(t_end, 40.0, rate=rate, on_step=on_step), \
             f'sim time starved at {sim.t}'
         sim.wait_for(lambda: len(sim.active) >= 2, 2.0)
         assert sim.active[-1].period == pytest.approx(model.kinematics(20.0)[1])
